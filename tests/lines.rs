@@ -181,11 +181,6 @@ fn pinned_line_settles_to_its_catenary() {
         if !r.finite {
             failures.push(format!("{method:?} went non-finite"));
         }
-        // XPBD's Gauss-Seidel does not converge on a 200-segment line at 60 Hz (+8 % sag at 25
-        // sub-steps of 4 sweeps, +205 % at 20 sweeps in one step): printed, not asserted.
-        if method != LineMethod::Csm {
-            continue;
-        }
         if !(err.abs() < 0.02) {
             failures.push(format!(
                 "{method:?}: sag {} m against the catenary's {sag_ref} m",
@@ -380,6 +375,8 @@ fn flying_tension_stretches_no_segment_past_one_percent() {
         "hand tension {t_hand} N for a pull of {expected} N"
     );
 
+    // XPBD, a baseline, reported apart: its sweeps converge slowly against a body 700 times a
+    // node's mass (measured 5.9 % strain and a hand tension near twice the pull at 150 sub-steps).
     let (strain, t_body, t_hand, ok) = fly_body(LineMethod::Xpbd, KiteEnd::Constraint, pull, 20.0);
     println!("flying XPBD: max strain {:.4} %, body tension {t_body:.3} N, hand tension {t_hand:.3} N, finite {ok}", 100.0 * strain);
 
@@ -552,7 +549,15 @@ fn csm_alpha_sweep() {
 #[ignore]
 fn xpbd_iteration_sweep() {
     let reference = Catenary::solve(20.0, 0.0, 20.4, 0.0015 * 9.81);
-    for (it, sub) in [(20usize, 1usize), (2, 10), (1, 20), (4, 25), (1, 100)] {
+    for (it, sub) in [
+        (20usize, 1usize),
+        (2, 10),
+        (1, 20),
+        (4, 25),
+        (1, 100),
+        (1, 150),
+        (1, 200),
+    ] {
         let (line, wind, hand) = catenary_line(20.0, 20.4, LineMethod::Xpbd, |p| {
             p.xpbd.iterations = it;
             p.xpbd.substeps = sub;

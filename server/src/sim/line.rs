@@ -96,9 +96,13 @@ pub struct XpbdParams {
 
 impl Default for XpbdParams {
     fn default() -> Self {
+        // One sweep per sub-step and many sub-steps (Macklin et al. 2019): on the 20 m, 204-segment
+        // catenary at 60 Hz (`xpbd_iteration_sweep` in tests/lines.rs) 25 sub-steps of 4 sweeps
+        // sag +7.5 % (the unconverged sweeps leave the line 0.66 % long), 100 of 1 +2.0 %, 150 of 1
+        // +0.9 % for 1.5 times the constraint visits of 25 x 4.
         Self {
-            iterations: 4,
-            substeps: 25,
+            iterations: 1,
+            substeps: 150,
             compliance_m_per_n: 0.0,
         }
     }

@@ -6,7 +6,7 @@
 //! the impulses the constraints apply to a body is its `positional_impulse`, and its tension is
 //! |impulse| / dt^2 (the constraint multiplier as a force).
 
-use glam::Vec3;
+use glam::{DVec3, Vec3};
 
 use super::line::{segment_drag, BodyLink, Line, LineEnd, LineEnv};
 
@@ -47,13 +47,19 @@ pub fn external_forces(line: &Line, env: &LineEnv) -> Vec<Vec3> {
 /// as a particle of the body's generalised inverse mass, starting from where the line left it
 /// towards the body's predicted position; its `positional_impulse` is the one that moves the
 /// predicted position to where the sub-steps left it.
+///
+/// The sub-steps run in f64. A sub-step of 1/6000 s moves a node at rest by h^2 g = 2.7e-7 m,
+/// below half an f32 ulp at 10 m (4.8e-7 m): in f32 the move rounds away, the velocity read back
+/// from the positions is zero, and gravity is lost. Measured on the 20 m catenary at 100
+/// sub-steps of one sweep: in f32 the line rose above its chord (sag -126 %), in f64 it hangs.
 pub fn step(line: &mut Line, dt: f32, env: &LineEnv, hand: Vec3, links: &mut [BodyLink]) {
     let n = line.positions.len();
     let forces = external_forces(line, env);
     let w = node_inv_masses(line, links);
     let subs = line.params.xpbd.substeps.max(1);
-    let h = dt / subs as f32;
-    let hand_start = line.positions[0];
+    let h = dt as f64 / subs as f64;
+    let hand_start = line.positions[0].as_dvec3();
+    let hand = hand.as_dvec3();
     let link_of: Vec<Option<usize>> = {
         let mut v = vec![None; n];
         for (k, l) in links.iter().enumerate() {
@@ -64,24 +70,37 @@ pub fn step(line: &mut Line, dt: f32, env: &LineEnv, hand: Vec3, links: &mut [Bo
     for l in links.iter() {
         line.velocities[l.node] = (l.position - line.positions[l.node]) / dt;
     }
-    let alpha = line.params.xpbd.compliance_m_per_n / (h * h);
+    let mut x: Vec<DVec3> = line.positions.iter().map(|p| p.as_dvec3()).collect();
+    let mut v: Vec<DVec3> = line.velocities.iter().map(|p| p.as_dvec3()).collect();
+    let mut prev = x.clone();
+    let accel: Vec<DVec3> = forces
+        .iter()
+        .zip(&w)
+        .map(|(f, w)| f.as_dvec3() * *w as f64)
+        .collect();
+    let fixed_end = match line.end {
+        LineEnd::Fixed { position } => Some(Vec3::from(position).as_dvec3()),
+        _ => None,
+    };
+    let alpha = line.params.xpbd.compliance_m_per_n as f64 / (h * h);
     let iters = line.params.xpbd.iterations.max(1);
-    let mut lambda = vec![0.0f32; n - 1];
-    let (mut t_hand, mut t_end) = (0.0f32, 0.0f32);
+    let rest: Vec<f64> = line.rest_lengths.iter().map(|r| *r as f64).collect();
+    let mut lambda = vec![0.0f64; n - 1];
+    let (mut t_hand, mut t_end) = (0.0f64, 0.0f64);
     for k in 1..=subs {
-        let prev = line.positions.clone();
+        prev.copy_from_slice(&x);
         // predict
         for i in 0..n {
             if w[i] > 0.0 {
-                line.velocities[i] += h * forces[i] * w[i];
-                line.positions[i] += h * line.velocities[i];
+                v[i] += h * accel[i];
+                x[i] += h * v[i];
             } else if link_of[i].is_some() {
-                line.positions[i] += h * line.velocities[i];
+                x[i] += h * v[i];
             }
         }
-        line.positions[0] = hand_start + (hand - hand_start) * (k as f32 / subs as f32);
-        if let LineEnd::Fixed { position } = line.end {
-            line.positions[n - 1] = Vec3::from(position);
+        x[0] = hand_start + (hand - hand_start) * (k as f64 / subs as f64);
+        if let Some(p) = fixed_end {
+            x[n - 1] = p;
         }
         lambda.iter_mut().for_each(|l| *l = 0.0);
         for it in 0..iters {
@@ -89,24 +108,24 @@ pub fn step(line: &mut Line, dt: f32, env: &LineEnv, hand: Vec3, links: &mut [Bo
             for s in 0..n - 1 {
                 let s = if forward { s } else { n - 2 - s };
                 let (a, b) = (s, s + 1);
-                let d = line.positions[b] - line.positions[a];
+                let d = x[b] - x[a];
                 let len = d.length();
-                if len <= 1e-9 {
+                if len <= 1e-12 {
                     continue;
                 }
-                let c = len - line.rest_lengths[s];
+                let c = len - rest[s];
                 if c <= 0.0 && lambda[s] >= 0.0 {
                     // slack: a rope does not push
                     continue;
                 }
                 let nrm = d / len;
                 let wa = match link_of[a] {
-                    Some(k) => links[k].inv_mass_along(nrm),
-                    None => w[a],
+                    Some(k) => links[k].inv_mass_along(nrm.as_vec3()) as f64,
+                    None => w[a] as f64,
                 };
                 let wb = match link_of[b] {
-                    Some(k) => links[k].inv_mass_along(nrm),
-                    None => w[b],
+                    Some(k) => links[k].inv_mass_along(nrm.as_vec3()) as f64,
+                    None => w[b] as f64,
                 };
                 let denom = wa + wb + alpha;
                 if denom <= 0.0 {
@@ -119,15 +138,19 @@ pub fn step(line: &mut Line, dt: f32, env: &LineEnv, hand: Vec3, links: &mut [Bo
                 }
                 lambda[s] += dl;
                 let p = dl * nrm; // impulse on b is +p, on a is -p
-                line.positions[a] -= wa * p;
-                line.positions[b] += wb * p;
+                x[a] -= wa * p;
+                x[b] += wb * p;
             }
         }
         for i in 0..n {
-            line.velocities[i] = (line.positions[i] - prev[i]) / h;
+            v[i] = (x[i] - prev[i]) / h;
         }
-        t_hand += -lambda[0] / (h * h) / subs as f32;
-        t_end += -lambda[n - 2] / (h * h) / subs as f32;
+        t_hand += -lambda[0] / (h * h) / subs as f64;
+        t_end += -lambda[n - 2] / (h * h) / subs as f64;
+    }
+    for i in 0..n {
+        line.positions[i] = x[i].as_vec3();
+        line.velocities[i] = v[i].as_vec3();
     }
     for l in links.iter_mut() {
         let delta = line.positions[l.node] - l.position;
@@ -138,6 +161,6 @@ pub fn step(line: &mut Line, dt: f32, env: &LineEnv, hand: Vec3, links: &mut [Bo
         l.positional_impulse = p;
         l.tension_n = p.length() / (dt * dt);
     }
-    line.filter_hand_tension(t_hand, dt);
-    line.tension_end_n = t_end.max(0.0);
+    line.filter_hand_tension(t_hand as f32, dt);
+    line.tension_end_n = t_end.max(0.0) as f32;
 }
