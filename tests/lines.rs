@@ -27,9 +27,14 @@ fn scene(file: &str) -> Scene {
 
 /// The scene's first line with its method replaced, and the scene's wind.
 fn line_of(scene: &Scene, method: LineMethod) -> (Line, AmbientWind, Vec3) {
+    line_with(scene, |p| p.method = method)
+}
+
+/// The scene's first line with its parameters changed by `tweak`, and the scene's wind.
+fn line_with(scene: &Scene, tweak: impl Fn(&mut LineParams)) -> (Line, AmbientWind, Vec3) {
     let spec = &scene.lines[0];
     let mut params: LineParams = spec.params();
-    params.method = method;
+    tweak(&mut params);
     let hand = Vec3::from(spec.hand);
     (
         Line::new(
@@ -298,19 +303,10 @@ fn fly_body(
     seconds: f32,
 ) -> (f32, f32, f32, bool) {
     let sc = scene("line-flying.toml");
-    let spec = &sc.lines[0];
-    let mut params = spec.params();
-    params.method = method;
-    params.kite_end = kite_end;
-    let hand = Vec3::from(spec.hand);
-    let mut line = Line::new(
-        params,
-        hand,
-        Vec3::from(spec.toward),
-        spec.length_m,
-        spec.end,
-    );
-    let wind = AmbientWind::new(sc.wind.clone());
+    let (mut line, wind, hand) = line_with(&sc, |p| {
+        p.method = method;
+        p.kite_end = kite_end;
+    });
     let dt = sc.dt_s;
     let mass_kg = 0.3f32;
     let node = line.positions.len() - 1;
@@ -670,22 +666,13 @@ fn csm_step_cost() {
         ("xpbd", LineMethod::Xpbd, false),
     ] {
         let sc = scene("line-flying.toml");
-        let spec = &sc.lines[0];
-        let mut params = spec.params();
-        params.method = method;
-        params.segment_length_m = 0.3;
-        if sweep {
-            params.csm.strain_limiting = kitefest_server::sim::line::StrainLimiting::Sweep;
-        }
-        let hand = Vec3::from(spec.hand);
-        let mut line = Line::new(
-            params,
-            hand,
-            Vec3::from(spec.toward),
-            spec.length_m,
-            spec.end,
-        );
-        let wind = AmbientWind::new(sc.wind.clone());
+        let (mut line, wind, hand) = line_with(&sc, |p| {
+            p.method = method;
+            p.segment_length_m = 0.3;
+            if sweep {
+                p.csm.strain_limiting = kitefest_server::sim::line::StrainLimiting::Sweep;
+            }
+        });
         let dt = sc.dt_s;
         let node = line.positions.len() - 1;
         let (mut x, mut v) = (line.positions[node], Vec3::ZERO);

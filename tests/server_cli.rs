@@ -20,12 +20,12 @@ fn scenes() -> std::path::PathBuf {
     dir
 }
 
-#[test]
-fn serve_prints_its_url_first_and_refuses_a_port_in_use() {
-    let dir = scenes();
+/// Starts `kitefest serve` on a free loopback port; returns the child and the `HOST:PORT` that its
+/// first stdout line names (`kitefest listening on http://HOST:PORT/`).
+fn serve(scene_dir: &std::path::Path) -> (std::process::Child, String) {
     let mut child = kitefest()
         .args(["serve", "--addr", "127.0.0.1:0", "--scene-dir"])
-        .arg(&dir)
+        .arg(scene_dir)
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
         .spawn()
@@ -34,14 +34,20 @@ fn serve_prints_its_url_first_and_refuses_a_port_in_use() {
     BufReader::new(child.stdout.take().expect("stdout"))
         .read_line(&mut first)
         .expect("first line");
-    let url = first
+    let addr = first
         .trim()
-        .strip_prefix("kitefest listening on ")
-        .unwrap_or_else(|| panic!("first line: {first}"));
-    let addr = url
-        .strip_prefix("http://")
+        .strip_prefix("kitefest listening on http://")
         .and_then(|a| a.strip_suffix('/'))
-        .expect("http://HOST:PORT/");
+        .unwrap_or_else(|| panic!("first line: {first}"))
+        .to_string();
+    (child, addr)
+}
+
+#[test]
+fn serve_prints_its_url_first_and_refuses_a_port_in_use() {
+    let dir = scenes();
+    let (mut child, addr) = serve(&dir);
+    let addr = addr.as_str();
     let port: u16 = addr
         .rsplit(':')
         .next()
@@ -103,22 +109,7 @@ fn serve_without_a_festival_scene_says_which_file_is_missing() {
 #[test]
 fn sigterm_closes_every_websocket_with_a_close_frame_and_exits_cleanly() {
     let dir = scenes();
-    let mut child = kitefest()
-        .args(["serve", "--addr", "127.0.0.1:0", "--scene-dir"])
-        .arg(&dir)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("spawn kitefest serve");
-    let mut first = String::new();
-    BufReader::new(child.stdout.take().expect("stdout"))
-        .read_line(&mut first)
-        .expect("first line");
-    let addr = first
-        .trim()
-        .trim_start_matches("kitefest listening on http://")
-        .trim_end_matches('/')
-        .to_string();
+    let (mut child, addr) = serve(&dir);
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
