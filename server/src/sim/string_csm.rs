@@ -63,7 +63,7 @@
 
 use std::cell::RefCell;
 
-use glam::{DVec3, Vec3};
+use glam::{DMat3, DVec3, Vec3};
 
 use super::line::{segment_tensions, BodyLink, KiteEnd, Line, LineEnd, LineEnv, StrainLimiting};
 use super::mass_spring::spring_force;
@@ -82,9 +82,16 @@ pub(crate) enum NodeKind {
     Body(usize),
 }
 
-pub(crate) fn node_kinds(line: &Line, links: &[BodyLink]) -> Vec<NodeKind> {
+#[cfg(test)]
+fn node_kinds(line: &Line, links: &[BodyLink]) -> Vec<NodeKind> {
+    let mut kinds = Vec::new();
+    node_kinds_into(line, links, &mut kinds);
+    kinds
+}
+
+fn node_kinds_into(line: &Line, links: &[BodyLink], kinds: &mut Vec<NodeKind>) {
     let n = line.positions.len();
-    let mut kinds = vec![NodeKind::Free; n];
+    refill(kinds, n, NodeKind::Free);
     if let LineEnd::Fixed { .. } = line.end {
         kinds[n - 1] = NodeKind::Fixed;
     }
@@ -92,7 +99,23 @@ pub(crate) fn node_kinds(line: &Line, links: &[BodyLink]) -> Vec<NodeKind> {
         kinds[l.node] = NodeKind::Body(k);
     }
     kinds[0] = NodeKind::Hand;
-    kinds
+}
+
+/// Working arrays of a step, kept per thread so that a step allocates little (scratch only:
+/// nothing in them outlives a call, so the thread count cannot change a result).
+#[derive(Default)]
+struct StepScratch {
+    kinds: Vec<NodeKind>,
+    x_old: Vec<Vec3>,
+    v_old: Vec<Vec3>,
+    goals: Vec<Vec3>,
+    goal: GoalScratch,
+    saved: Vec<Vec3>,
+    saved_impulses: Vec<Vec3>,
+}
+
+thread_local! {
+    static STEP_SCRATCH: RefCell<StepScratch> = RefCell::new(StepScratch::default());
 }
 
 /// Newton iterations of the direct projection; each is exact for the linearised chain, so two or
@@ -103,20 +126,42 @@ const DIRECT_ITERATIONS: usize = 100;
 /// fraction of a segment length.
 const CONVERGED_FRACTION: f64 = 1e-4;
 
-/// A segment within this fraction of its limit counts as taut in the direct projection.
-const TAUT_FRACTION: f32 = 1e-3;
+/// A segment within this fraction of its limit takes part in the direct projection, aiming at
+/// its limit (a slack one can become taut within the step).
+const TAUT_FRACTION: f32 = 0.02;
 
 /// Sweeps of strain limiting (hand to end, then end to hand) when a fixed end or a body inside
 /// the line holds it from the far side too; the last sweep always runs from the hand.
 const ANCHORED_SWEEPS: usize = 4;
 
 pub fn step(line: &mut Line, dt: f32, env: &LineEnv, hand: Vec3, links: &mut [BodyLink]) {
+    STEP_SCRATCH.with(|s| step_in(line, dt, env, hand, links, &mut s.borrow_mut()));
+}
+
+fn step_in(
+    line: &mut Line,
+    dt: f32,
+    env: &LineEnv,
+    hand: Vec3,
+    links: &mut [BodyLink],
+    scratch: &mut StepScratch,
+) {
     assert!(dt > 0.0 && dt.is_finite(), "CSM step with dt = {dt}");
     let n = line.positions.len();
     let mut forces = external_forces(line, env);
-    let kinds = node_kinds(line, links);
-    let x_old = line.positions.clone();
-    let v_old = line.velocities.clone();
+    let StepScratch {
+        kinds,
+        x_old,
+        v_old,
+        goals,
+        goal,
+        saved,
+        saved_impulses,
+    } = scratch;
+    node_kinds_into(line, links, kinds);
+    let kinds = &kinds[..];
+    x_old.clone_from(&line.positions);
+    v_old.clone_from(&line.velocities);
 
     // 1. kinematic nodes
     line.positions[0] = hand;
@@ -152,12 +197,14 @@ pub fn step(line: &mut Line, dt: f32, env: &LineEnv, hand: Vec3, links: &mut [Bo
     }
 
     // 2. goals, 3. eq. 4.9 / 4.10
-    let goals = chain_goals(
+    chain_goals(
         &line.positions,
         &line.masses,
         &line.rest_lengths,
         line.params.csm.half_width,
         line.params.csm.beta,
+        goal,
+        goals,
     );
     let alpha = line.params.csm.alpha;
     for i in 0..n {
@@ -176,9 +223,10 @@ pub fn step(line: &mut Line, dt: f32, env: &LineEnv, hand: Vec3, links: &mut [Bo
     };
     match line.params.csm.strain_limiting {
         StrainLimiting::Direct => {
-            let saved = line.positions.clone();
-            let saved_impulses: Vec<Vec3> = links.iter().map(|l| l.positional_impulse).collect();
-            project_direct(line, &kinds, links, last_limited);
+            saved.clone_from(&line.positions);
+            saved_impulses.clear();
+            saved_impulses.extend(links.iter().map(|l| l.positional_impulse));
+            project_direct(line, kinds, links, last_limited);
             // The projection's diagonal geometric stiffness can run away (measured: a 30 m line
             // pinned at both ends with a bottom radius of 87 m at 60 Hz, a 20 m one at 30 Hz).
             // Rather than hand on a broken line, this step falls back to the thesis' sweeps.
@@ -191,14 +239,14 @@ pub fn step(line: &mut Line, dt: f32, env: &LineEnv, hand: Vec3, links: &mut [Bo
                     !d.is_finite() || d > 1.5 * l0
                 });
             if broken {
-                line.positions.copy_from_slice(&saved);
-                for (l, p) in links.iter_mut().zip(saved_impulses) {
-                    l.positional_impulse = p;
+                line.positions.copy_from_slice(saved);
+                for (l, p) in links.iter_mut().zip(saved_impulses.iter()) {
+                    l.positional_impulse = *p;
                 }
-                sweep_strain_limit(line, &kinds, links, last_limited);
+                sweep_strain_limit(line, kinds, links, last_limited);
             }
         }
-        StrainLimiting::Sweep => sweep_strain_limit(line, &kinds, links, last_limited),
+        StrainLimiting::Sweep => sweep_strain_limit(line, kinds, links, last_limited),
     }
 
     // 5. velocities and tensions
@@ -210,7 +258,7 @@ pub fn step(line: &mut Line, dt: f32, env: &LineEnv, hand: Vec3, links: &mut [Bo
             l.tension_n = l.positional_impulse.length() / (dt * dt);
         }
     }
-    report_tensions(line, &kinds, links, &v_old, &forces, dt);
+    report_tensions(line, kinds, links, v_old, &forces, dt);
 }
 
 /// The thesis' strain limiting (Fig. 4.4) by sweeps over segments `0..last`.
@@ -285,74 +333,115 @@ pub(crate) fn report_tensions(
 }
 
 /// Goal position of every node: the average of the goals of the chain regions (half-width `w`)
-/// it belongs to (thesis eq. 4.2, rank-one matching as in the module doc). Kinematic nodes get
-/// goals too; the caller ignores them.
+/// it belongs to (thesis eq. 4.2, rank-one matching as in the module doc), written into `goals`.
+/// Kinematic nodes get goals too; the caller ignores them.
+///
+/// O(n) whatever `w`: a region's matching needs only its sums `sum m`, `sum m s`, `sum m s^2`,
+/// `sum m x` and `sum m s x` (`a = sum m s x - sum m s sum m x / sum m`,
+/// `A_qq = sum m s^2 - (sum m s)^2 / sum m`), which are differences of running sums along the
+/// line, and a node's averaged goal `sum_c (b_c + s_i axis_c) / count` with
+/// `b_c = x_cm - s_cm axis_c` is again a window sum over the regions `c` around it. In f64: the
+/// running sums of a 30 m line are ten thousand times the region's covariance.
 pub fn chain_goals(
     positions: &[Vec3],
     masses: &[f32],
     rest_lengths: &[f32],
     half_width: usize,
     beta: f32,
-) -> Vec<Vec3> {
+    scratch: &mut GoalScratch,
+    goals: &mut Vec<Vec3>,
+) {
     let n = positions.len();
     assert!(
         half_width >= 1,
         "chain region half-width must be at least 1"
     );
-    // rest arc length of each node along the straight rest chain
-    let mut s = vec![0.0f32; n];
-    for i in 1..n {
-        s[i] = s[i - 1] + rest_lengths[i - 1];
+    goals.clear();
+    if n < 2 {
+        goals.extend_from_slice(positions);
+        return;
     }
-    let mut sum = vec![Vec3::ZERO; n];
-    let mut count = vec![0u32; n];
+    let w = half_width;
+    let beta = beta as f64;
+    let o = positions[0].as_dvec3();
+    // running sums over nodes 0..k (index k), positions relative to node 0
+    let sums = &mut scratch.sums;
+    sums.clear();
+    sums.reserve(n + 1);
+    let mut acc = Moments::default();
+    sums.push(acc);
+    let mut s = 0.0f64;
+    for i in 0..n {
+        if i > 0 {
+            s += rest_lengths[i - 1] as f64;
+        }
+        let m = masses[i].max(f32::MIN_POSITIVE) as f64;
+        let x = positions[i].as_dvec3() - o;
+        acc.m += m;
+        acc.ms += m * s;
+        acc.mss += m * s * s;
+        acc.mx += m * x;
+        acc.msx += (m * s) * x;
+        sums.push(acc);
+    }
+    // running sums over regions 0..c of b_c and axis_c
+    let regions = &mut scratch.regions;
+    regions.clear();
+    regions.reserve(n + 1);
+    let (mut sum_b, mut sum_axis) = (DVec3::ZERO, DVec3::ZERO);
+    regions.push((sum_b, sum_axis));
     for c in 0..n {
-        let lo = c.saturating_sub(half_width);
-        let hi = (c + half_width).min(n - 1);
-        if hi == lo {
-            continue;
-        }
-        // coordinates relative to the centre node keep f32 sums well conditioned on long lines
-        let (xc0, sc0) = (positions[c], s[c]);
-        let mut m_sum = 0.0f32;
-        let mut mx = Vec3::ZERO;
-        let mut ms = 0.0f32;
-        for i in lo..=hi {
-            let m = masses[i].max(f32::MIN_POSITIVE);
-            m_sum += m;
-            mx += m * (positions[i] - xc0);
-            ms += m * (s[i] - sc0);
-        }
-        let x_cm = mx / m_sum;
-        let s_cm = ms / m_sum;
-        let mut a = Vec3::ZERO; // A_pq e
-        let mut qq = 0.0f32; // A_qq along e
-        for i in lo..=hi {
-            let m = masses[i].max(f32::MIN_POSITIVE);
-            let q = s[i] - sc0 - s_cm;
-            a += m * q * (positions[i] - xc0 - x_cm);
-            qq += m * q * q;
-        }
+        let lo = c.saturating_sub(w);
+        let hi = (c + w).min(n - 1);
+        let (a0, a1) = (&sums[lo], &sums[hi + 1]);
+        let m = a1.m - a0.m;
+        let ms = a1.ms - a0.ms;
+        let mx = a1.mx - a0.mx;
+        let s_cm = ms / m;
+        let x_cm = mx / m;
+        let a = (a1.msx - a0.msx) - ms * x_cm; // A_pq e
+        let qq = (a1.mss - a0.mss) - ms * s_cm; // A_qq along e
         let r_e = match a.try_normalize() {
             Some(e) => e,
             // a region folded onto its centroid: keep the chord direction
-            None => (positions[hi] - positions[lo]).normalize_or_zero(),
+            None => (positions[hi] - positions[lo])
+                .as_dvec3()
+                .normalize_or_zero(),
         };
         let axis = beta * a / qq + (1.0 - beta) * r_e;
-        for i in lo..=hi {
-            sum[i] += xc0 + x_cm + (s[i] - sc0 - s_cm) * axis;
-            count[i] += 1;
-        }
+        sum_b += x_cm - s_cm * axis;
+        sum_axis += axis;
+        regions.push((sum_b, sum_axis));
     }
-    (0..n)
-        .map(|i| {
-            if count[i] > 0 {
-                sum[i] / count[i] as f32
-            } else {
-                positions[i]
-            }
-        })
-        .collect()
+    let mut s = 0.0f64;
+    for i in 0..n {
+        if i > 0 {
+            s += rest_lengths[i - 1] as f64;
+        }
+        let lo = i.saturating_sub(w);
+        let hi = (i + w).min(n - 1);
+        let count = (hi + 1 - lo) as f64;
+        let b = regions[hi + 1].0 - regions[lo].0;
+        let axis = regions[hi + 1].1 - regions[lo].1;
+        goals.push((o + (b + s * axis) / count).as_vec3());
+    }
+}
+
+/// Running mass moments of the nodes along the line for [`chain_goals`].
+#[derive(Debug, Clone, Copy, Default)]
+struct Moments {
+    m: f64,
+    ms: f64,
+    mss: f64,
+    mx: DVec3,
+    msx: DVec3,
+}
+
+/// Working arrays of [`chain_goals`].
+#[derive(Default)]
+pub struct GoalScratch {
+    sums: Vec<Moments>,
+    regions: Vec<(DVec3, DVec3)>,
 }
 
 /// One sweep of strain limiting (thesis Fig. 4.4) over segments `0..last` (exclusive of
@@ -421,64 +510,73 @@ pub(crate) fn strain_limit(
     }
 }
 
-/// Per-node inverse mass of the direct projection, as `a . W b`: a line node moves freely along
-/// the line (1/m) but across it against its mass plus the geometric stiffness of its two
-/// segments, `g = sum(lambda / len)` (the diagonal of the Hessian of the length constraints,
-/// Tournier et al. 2015). Without it the linearised solve, which does not see a segment turn as
-/// its nodes move, flings a gram-scale node at a kink under a kite's pull across the line by
-/// metres (`lambda dtheta / m`); with it the kink straightens. A body uses its generalised
-/// inverse mass; the hand and a fixed end do not move.
-struct ProjectionMass<'a> {
-    kinds: &'a [NodeKind],
-    links: &'a [BodyLink],
-    /// Unit tangent of the line at each node.
-    tangent: &'a [DVec3],
-    /// `1 / m` of each node, 1/kg (along the line).
-    inv_along: &'a [f64],
-    /// `1 / (m + g)` of each node, 1/kg (across the line, `g` its geometric stiffness in kg:
-    /// position-level impulse per metre).
-    inv_across: &'a [f64],
+/// Inverse mass of a node in the direct projection, a symmetric 3x3 matrix `W` (1/kg): a line
+/// node moves freely along the line (1/m) but across it against its mass plus the geometric
+/// stiffness of its two segments, `g = sum(lambda / len)` (the diagonal of the Hessian of the
+/// length constraints, Tournier et al. 2015), so `W = I / (m + g) + (1/m - 1/(m + g)) t t^T`
+/// with `t` the line's unit tangent there. Without it the linearised solve, which does not see
+/// a segment turn as its nodes move, flings a gram-scale node at a kink under a kite's pull
+/// across the line by metres (`lambda dtheta / m`); with it the kink straightens. A body uses
+/// its generalised inverse mass `1/m + [r]^T I^-1 [r]`; the hand and a fixed end do not move
+/// (`W = 0`). As a matrix every node is handled alike in the solve's inner loops.
+#[derive(Debug, Clone, Copy, Default)]
+struct InvMass {
+    xx: f64,
+    yy: f64,
+    zz: f64,
+    xy: f64,
+    xz: f64,
+    yz: f64,
 }
 
-impl ProjectionMass<'_> {
+impl InvMass {
+    /// `across I + (along - across) t t^T`.
     #[inline(always)]
-    fn dot(&self, i: usize, a: DVec3, b: DVec3) -> f64 {
-        match self.kinds[i] {
-            NodeKind::Hand | NodeKind::Fixed => 0.0,
-            NodeKind::Free => {
-                let t = self.tangent[i];
-                let (at, bt) = (a.dot(t), b.dot(t));
-                at * bt * self.inv_along[i] + (a.dot(b) - at * bt) * self.inv_across[i]
-            }
-            NodeKind::Body(k) => {
-                let l = &self.links[k];
-                let r = l.arm.as_dvec3();
-                l.inv_mass as f64 * a.dot(b)
-                    + r.cross(a).dot(l.inv_inertia_world.as_dmat3() * r.cross(b))
-            }
+    fn line_node(along: f64, across: f64, t: DVec3) -> Self {
+        let k = along - across;
+        Self {
+            xx: across + k * t.x * t.x,
+            yy: across + k * t.y * t.y,
+            zz: across + k * t.z * t.z,
+            xy: k * t.x * t.y,
+            xz: k * t.x * t.z,
+            yz: k * t.y * t.z,
         }
     }
 
-    /// Displacement of node `i` under impulse `p`, m.
-    #[inline(always)]
-    fn apply(&self, i: usize, p: DVec3) -> DVec3 {
-        match self.kinds[i] {
-            NodeKind::Hand | NodeKind::Fixed => DVec3::ZERO,
-            NodeKind::Free => {
-                let t = self.tangent[i];
-                let along = t * p.dot(t);
-                along * self.inv_along[i] + (p - along) * self.inv_across[i]
-            }
-            NodeKind::Body(k) => {
-                let l = &self.links[k];
-                let r = l.arm.as_dvec3();
-                l.inv_mass as f64 * p + (l.inv_inertia_world.as_dmat3() * r.cross(p)).cross(r)
-            }
+    /// `1/m I + [r]^T I^-1 [r]` of a body at its attachment point.
+    fn body(l: &BodyLink) -> Self {
+        let r = l.arm.as_dvec3();
+        let cross = DMat3::from_cols(
+            DVec3::new(0.0, r.z, -r.y),
+            DVec3::new(-r.z, 0.0, r.x),
+            DVec3::new(r.y, -r.x, 0.0),
+        );
+        let m = DMat3::from_diagonal(DVec3::splat(l.inv_mass as f64))
+            + cross.transpose() * l.inv_inertia_world.as_dmat3() * cross;
+        Self {
+            xx: m.x_axis.x,
+            yy: m.y_axis.y,
+            zz: m.z_axis.z,
+            xy: 0.5 * (m.y_axis.x + m.x_axis.y),
+            xz: 0.5 * (m.z_axis.x + m.x_axis.z),
+            yz: 0.5 * (m.z_axis.y + m.y_axis.z),
         }
+    }
+
+    /// Displacement under impulse `p`, m.
+    #[inline(always)]
+    fn apply(&self, p: DVec3) -> DVec3 {
+        DVec3::new(
+            self.xx * p.x + self.xy * p.y + self.xz * p.z,
+            self.xy * p.x + self.yy * p.y + self.yz * p.z,
+            self.xz * p.x + self.yz * p.y + self.zz * p.z,
+        )
     }
 }
 
-/// Working arrays of the direct projection, kept per thread so that a step allocates nothing.
+/// Working arrays of the direct projection, kept per thread so that a step allocates nothing
+/// (scratch only: nothing in them outlives a call, so the thread count cannot change a result).
 #[derive(Default)]
 struct DirectScratch {
     estimate: Vec<f64>,
@@ -489,12 +587,12 @@ struct DirectScratch {
     c: Vec<f64>,
     active: Vec<bool>,
     active_estimate: Vec<bool>,
-    tangent: Vec<DVec3>,
-    /// Geometric stiffness of each segment, kg.
-    geo: Vec<f64>,
+    /// `1 / m` of each node, 1/kg.
     inv_along: Vec<f64>,
-    inv_across: Vec<f64>,
-    imp: Vec<DVec3>,
+    /// Inverse mass of each node this iteration.
+    w: Vec<InvMass>,
+    /// Inverse mass of each body's node (zero elsewhere), for the whole projection.
+    body_w: Vec<InvMass>,
     tri: Tridiagonal,
 }
 
@@ -505,6 +603,7 @@ struct Tridiagonal {
     dg: Vec<f64>,
     /// Coefficient of `lambda_(s+1)` in row s (= of `lambda_s` in row s + 1) when both are active.
     off: Vec<f64>,
+    /// `1 / diagonal` of each row after elimination.
     diag: Vec<f64>,
     upper: Vec<f64>,
     rhs: Vec<f64>,
@@ -534,8 +633,9 @@ fn sized<T: Clone + Default>(v: &mut Vec<T>, len: usize) -> &mut [T] {
 /// segment (of `0..last`) longer than `(1 + max_strain) l0` back to its limit. Each iteration
 /// gives every taut segment a pulling impulse `lambda_s` along it such that, linearised, they
 /// all come back together:
-/// `(w_s + w_(s+1)) lambda_s - w_s c lambda_(s-1) - w_(s+1) c lambda_(s+1) = C_s`
-/// (`w` the projection masses of [`ProjectionMass`] between neighbouring segment directions), a
+/// `(n_s W_s n_s + n_s W_(s+1) n_s) lambda_s - n_(s-1) W_s n_s lambda_(s-1)
+///  - n_s W_(s+1) n_(s+1) lambda_(s+1) = C_s`
+/// (`W` the projection masses of [`InvMass`], `n` the unit segment directions), a
 /// tridiagonal system solved in O(n), in f64: a light line between the hand and a heavy kite is
 /// nearly a chain between two fixed points, whose matrix has a condition number of about
 /// `n^2 m_kite / m_node` (1e9 for 300 nodes and a 0.3 kg kite), beyond f32. A rope only pulls: a
@@ -556,69 +656,78 @@ fn project_direct_in(
     w: &mut DirectScratch,
 ) {
     let n = line.positions.len();
-    // The geometric stiffness needs the tension: first from a solve without it (not applied),
-    // then what has been applied so far. (Warm-starting it from the last step's tension was
-    // tried and diverges on a pinned line: a stiffer line across needs more tension along it.)
     // every element of these is written before it is read
     sized(&mut w.estimate, last);
     sized(&mut w.nrm, last);
     sized(&mut w.len, last);
     sized(&mut w.c, last);
     sized(&mut w.active, last);
-    sized(&mut w.tangent, n);
-    sized(&mut w.geo, last);
-    sized(&mut w.imp, n);
-    sized(&mut w.inv_across, n);
+    sized(&mut w.w, n);
+    refill(&mut w.body_w, n, InvMass::default());
+    for (i, kind) in kinds.iter().enumerate() {
+        if let NodeKind::Body(k) = *kind {
+            w.body_w[i] = InvMass::body(&links[k]);
+        }
+    }
     refill(&mut w.applied, last, 0.0); // accumulated lambda, kg m
     w.inv_along.clear();
     w.inv_along
         .extend(line.masses.iter().map(|m| 1.0 / *m as f64));
+    // The geometric stiffness needs the tension: first from a solve without it (not applied),
+    // then what has been applied so far. (Warm-starting it from the last step's tension was
+    // tried twice. It diverges on a pinned line: a stiffer line across needs more tension along
+    // it. With a kite it converges in two solves instead of six, but to another line: the cold
+    // first iteration is what straightens the line under the kite's pull within the step, and
+    // from a warm start kinks stay in (measured on `thesis-single-table`: the kite at 24 degrees
+    // of elevation instead of 55).)
     let mut first = true;
     let mut applied_any = false;
     let max_strain = line.params.csm.max_strain.max(0.0) as f64;
     let converged = CONVERGED_FRACTION * line.params.segment_length_m as f64;
+    let taut = TAUT_FRACTION as f64;
     for _ in 0..DIRECT_ITERATIONS {
         let mut worst = 0.0f64;
-        for s in 0..last {
-            let d = (line.positions[s + 1] - line.positions[s]).as_dvec3();
-            let len = d.length();
-            let l_max = (1.0 + max_strain) * line.rest_lengths[s] as f64;
-            let excess = len - l_max;
-            // taut segments take part too (holding their length): a pull at one end has to
-            // reach the other end through them within this solve
-            let active = excess > -(TAUT_FRACTION as f64) * l_max && len > 0.0;
-            w.len[s] = len;
-            w.active[s] = active;
-            w.nrm[s] = if active { d / len } else { DVec3::ZERO };
-            w.c[s] = if active { excess.max(0.0) } else { 0.0 };
-            worst = worst.max(w.c[s]);
+        {
+            let (pos, rest) = (&line.positions[..last + 1], &line.rest_lengths[..last]);
+            let (lens, nrms, cs, actives) = (
+                &mut w.len[..last],
+                &mut w.nrm[..last],
+                &mut w.c[..last],
+                &mut w.active[..last],
+            );
+            let mut prev = pos[0].as_dvec3();
+            for s in 0..last {
+                let next = pos[s + 1].as_dvec3();
+                let d = next - prev;
+                prev = next;
+                let len = d.length();
+                let l_max = (1.0 + max_strain) * rest[s] as f64;
+                let excess = len - l_max;
+                // Taut and nearly taut segments take part too: a pull at one end has to reach
+                // the other end through them within this solve. A slack one aims at its limit
+                // (its excess is negative): it comes out pulling there or pushing and is
+                // dropped. Left out, a segment at the hand a millimetre slack let the kite's
+                // pull slide the whole line towards the kite in the first iteration (measured:
+                // 3 cm of stretch at the hand).
+                let active = excess > -taut * l_max && len > 0.0;
+                lens[s] = len;
+                actives[s] = active;
+                nrms[s] = if active { d / len } else { DVec3::ZERO };
+                cs[s] = if active { excess } else { 0.0 };
+                worst = worst.max(excess);
+            }
         }
         // converged at 1e-4 of a segment (a strain of 1e-4, a hundredth of the 1 % allowed)
         if worst <= converged {
             break;
         }
-        // each node's sum of the directions of its (up to two) segments, normalised
-        for i in 0..n {
-            let before = if i >= 1 && i <= last {
-                w.nrm[i - 1]
-            } else {
-                DVec3::ZERO
-            };
-            let after = if i < last { w.nrm[i] } else { DVec3::ZERO };
-            w.tangent[i] = (before + after).normalize_or_zero();
-        }
         if first {
             // tension estimate without geometric stiffness, not applied
-            let pm = ProjectionMass {
-                kinds,
-                links,
-                tangent: &w.tangent,
-                inv_along: &w.inv_along,
-                inv_across: &w.inv_along,
-            };
+            let ia = &w.inv_along;
+            node_inv_masses(kinds, &w.body_w, &w.nrm, last, ia, |i| ia[i], &mut w.w);
             w.active_estimate.clone_from(&w.active);
             solve_tridiagonal(
-                &pm,
+                &w.w,
                 &w.nrm,
                 &w.c,
                 &mut w.active_estimate,
@@ -628,30 +737,27 @@ fn project_direct_in(
             );
             first = false;
         }
-        // geometric stiffness of each segment, then of each node from its two segments
-        for s in 0..last {
-            let t = if applied_any {
-                w.applied[s]
-            } else {
-                w.estimate[s]
-            };
-            w.geo[s] = t.max(0.0) / w.len[s].max(1e-9);
-        }
+        // geometric stiffness of each segment (`tension / len`, kg), each node's from its two
+        let tension = if applied_any { &w.applied } else { &w.estimate };
+        let (lens, masses) = (&w.len, &line.masses);
+        let geo = |s: usize| tension[s].max(0.0) / lens[s].max(1e-9);
         let mut g_before = 0.0;
-        for i in 0..n {
-            let g_after = if i < last { w.geo[i] } else { 0.0 };
-            w.inv_across[i] = 1.0 / (line.masses[i] as f64 + (g_before + g_after));
-            g_before = g_after;
-        }
-        let pm = ProjectionMass {
+        node_inv_masses(
             kinds,
-            links,
-            tangent: &w.tangent,
-            inv_along: &w.inv_along,
-            inv_across: &w.inv_across,
-        };
+            &w.body_w,
+            &w.nrm,
+            last,
+            &w.inv_along,
+            |i| {
+                let g_after = if i < last { geo(i) } else { 0.0 };
+                let inv = 1.0 / (masses[i] as f64 + (g_before + g_after));
+                g_before = g_after;
+                inv
+            },
+            &mut w.w,
+        );
         solve_tridiagonal(
-            &pm,
+            &w.w,
             &w.nrm,
             &w.c,
             &mut w.active,
@@ -661,38 +767,60 @@ fn project_direct_in(
         );
         // segment s pulls node s towards s + 1 by lambda_s and node s + 1 back
         let mut p_before = DVec3::ZERO;
-        for i in 0..n {
-            let p_after = if i < last && w.lambda[i] > 0.0 {
-                w.lambda[i] * w.nrm[i]
+        let (lambda, nrm, wm) = (&w.lambda[..last], &w.nrm[..last], &w.w[..n]);
+        for (i, kind) in kinds.iter().enumerate() {
+            let p_after = if i < last && lambda[i] > 0.0 {
+                lambda[i] * nrm[i]
             } else {
                 DVec3::ZERO
             };
-            w.imp[i] = p_after - p_before;
+            let imp = p_after - p_before;
             p_before = p_after;
-        }
-        for i in 0..n {
-            let imp = w.imp[i];
-            if imp == DVec3::ZERO {
-                continue;
-            }
-            line.positions[i] += pm.apply(i, imp).as_vec3();
-        }
-        for (i, kind) in kinds.iter().enumerate() {
+            line.positions[i] += wm[i].apply(imp).as_vec3();
             if let NodeKind::Body(k) = *kind {
-                links[k].positional_impulse += w.imp[i].as_vec3();
+                links[k].positional_impulse += imp.as_vec3();
             }
         }
-        for s in 0..last {
-            w.applied[s] += w.lambda[s];
+        for (a, l) in w.applied.iter_mut().zip(lambda) {
+            *a += *l;
         }
         applied_any = true;
+    }
+}
+
+/// Fills `w` with each node's inverse mass: `inv_across(i)` across the line and `1 / m`
+/// (`inv_along`) along its unit tangent (the normalised sum of the directions of its segments)
+/// for a line node (called in node order), the body's for a body, zero for the hand and a
+/// fixed end.
+fn node_inv_masses(
+    kinds: &[NodeKind],
+    body_w: &[InvMass],
+    nrm: &[DVec3],
+    last: usize,
+    inv_along: &[f64],
+    mut inv_across: impl FnMut(usize) -> f64,
+    w: &mut [InvMass],
+) {
+    let mut before = DVec3::ZERO;
+    for (i, kind) in kinds.iter().enumerate() {
+        let after = if i < last { nrm[i] } else { DVec3::ZERO };
+        let across = inv_across(i);
+        w[i] = match kind {
+            NodeKind::Free => {
+                let t = (before + after).normalize_or_zero();
+                InvMass::line_node(inv_along[i], across, t)
+            }
+            NodeKind::Body(_) => body_w[i],
+            NodeKind::Hand | NodeKind::Fixed => InvMass::default(),
+        };
+        before = after;
     }
 }
 
 /// Solves the tridiagonal system of [`project_direct`] for the active segments (dropping any
 /// that would push), writing the impulses into `lambda` (0 for inactive segments).
 fn solve_tridiagonal(
-    pm: &ProjectionMass,
+    wm: &[InvMass],
     nrm: &[DVec3],
     c: &[f64],
     active: &mut [bool],
@@ -701,53 +829,64 @@ fn solve_tridiagonal(
     lambda: &mut Vec<f64>,
 ) {
     let lambda = sized(lambda, last);
-    let (nrm, c, active) = (&nrm[..last], &c[..last], &mut active[..last]);
+    let (nrm, c, active, wm) = (
+        &nrm[..last],
+        &c[..last],
+        &mut active[..last],
+        &wm[..last + 1],
+    );
     // the coefficients do not change as segments are dropped: computed once
     let dgs = sized(&mut tri.dg, last);
+    let off = sized(&mut tri.off, last);
     for s in 0..last {
+        let n_s = nrm[s];
+        let wn = wm[s + 1].apply(n_s);
+        off[s] = if s + 1 < last {
+            -wn.dot(nrm[s + 1])
+        } else {
+            0.0
+        };
         dgs[s] = 1.0;
         if !active[s] {
             continue;
         }
-        let dg = pm.dot(s, nrm[s], nrm[s]) + pm.dot(s + 1, nrm[s], nrm[s]);
+        let dg = n_s.dot(wm[s].apply(n_s)) + n_s.dot(wn);
         if dg <= 0.0 {
             active[s] = false; // between two kinematic nodes: nothing can move
             continue;
         }
         dgs[s] = dg;
     }
-    let off = sized(&mut tri.off, last);
-    for s in 0..last {
-        off[s] = if s + 1 < last && active[s] && active[s + 1] {
-            -pm.dot(s + 1, nrm[s], nrm[s + 1])
-        } else {
-            0.0
-        };
-    }
-    let (dgs, off) = (&tri.dg[..], &tri.off[..]);
+    let (dgs, off) = (&tri.dg[..last], &tri.off[..last]);
+    let inv_diag = sized(&mut tri.diag, last);
+    let upper = sized(&mut tri.upper, last);
+    let rhs = sized(&mut tri.rhs, last);
     for _ in 0..4 {
-        let diag = sized(&mut tri.diag, last);
-        let upper = sized(&mut tri.upper, last);
-        let rhs = sized(&mut tri.rhs, last);
+        // Thomas algorithm on the symmetric tridiagonal system, rows set up as they are
+        // eliminated (an inactive row is `lambda_s = 0`, coupled to nothing)
+        let (mut u_prev, mut r_prev, mut inv_prev) = (0.0f64, 0.0f64, 0.0f64);
         for s in 0..last {
             let a = active[s];
-            diag[s] = if a { dgs[s] } else { 1.0 };
-            rhs[s] = if a { c[s] } else { 0.0 };
-            upper[s] = if a && s + 1 < last && active[s + 1] {
+            let mut d = if a { dgs[s] } else { 1.0 };
+            let mut r = if a { c[s] } else { 0.0 };
+            let u = if a && s + 1 < last && active[s + 1] {
                 off[s]
             } else {
                 0.0
             };
+            let k = u_prev * inv_prev;
+            d -= k * u_prev;
+            r -= k * r_prev;
+            let inv = 1.0 / d;
+            inv_diag[s] = inv;
+            upper[s] = u;
+            rhs[s] = r;
+            (u_prev, r_prev, inv_prev) = (u, r, inv);
         }
-        // Thomas algorithm on the symmetric tridiagonal system
-        for s in 1..last {
-            let w = upper[s - 1] / diag[s - 1];
-            diag[s] -= w * upper[s - 1];
-            rhs[s] -= w * rhs[s - 1];
-        }
-        lambda[last - 1] = rhs[last - 1] / diag[last - 1];
-        for s in (0..last - 1).rev() {
-            lambda[s] = (rhs[s] - upper[s] * lambda[s + 1]) / diag[s];
+        let mut next = 0.0;
+        for s in (0..last).rev() {
+            next = (rhs[s] - upper[s] * next) * inv_diag[s];
+            lambda[s] = next;
         }
         let mut dropped = false;
         for s in 0..last {
