@@ -207,9 +207,12 @@ fn step_in(
         goals,
     );
     let alpha = line.params.csm.alpha;
+    let inv_dt = 1.0 / dt;
     for i in 0..n {
         if kinds[i] == NodeKind::Free {
-            let v = v_old[i] + alpha * (goals[i] - x_old[i]) / dt + dt * forces[i] / line.masses[i];
+            let v = v_old[i]
+                + (alpha * inv_dt) * (goals[i] - x_old[i])
+                + (dt / line.masses[i]) * forces[i];
             line.velocities[i] = v;
             line.positions[i] = x_old[i] + dt * v;
         }
@@ -251,7 +254,7 @@ fn step_in(
 
     // 5. velocities and tensions
     for i in 0..n {
-        line.velocities[i] = (line.positions[i] - x_old[i]) / dt;
+        line.velocities[i] = inv_dt * (line.positions[i] - x_old[i]);
     }
     for (k, l) in links.iter_mut().enumerate() {
         if spring_end.map(|(ks, _)| ks) != Some(k) {
@@ -397,8 +400,9 @@ pub fn chain_goals(
         let m = a1.m - a0.m;
         let ms = a1.ms - a0.ms;
         let mx = a1.mx - a0.mx;
-        let s_cm = ms / m;
-        let x_cm = mx / m;
+        let inv_m = 1.0 / m;
+        let s_cm = ms * inv_m;
+        let x_cm = mx * inv_m;
         let a = (a1.msx - a0.msx) - ms * x_cm; // A_pq e
         let qq = (a1.mss - a0.mss) - ms * s_cm; // A_qq along e
         let r_e = match a.try_normalize() {
@@ -408,7 +412,7 @@ pub fn chain_goals(
                 .as_dvec3()
                 .normalize_or_zero(),
         };
-        let axis = beta * a / qq + (1.0 - beta) * r_e;
+        let axis = (beta / qq) * a + (1.0 - beta) * r_e;
         sum_b += x_cm - s_cm * axis;
         sum_axis += axis;
         regions.push((sum_b, sum_axis));
@@ -423,7 +427,7 @@ pub fn chain_goals(
         let count = (hi + 1 - lo) as f64;
         let b = regions[hi + 1].0 - regions[lo].0;
         let axis = regions[hi + 1].1 - regions[lo].1;
-        goals.push((o + (b + s * axis) / count).as_vec3());
+        goals.push((o + (b + s * axis) * (1.0 / count)).as_vec3());
     }
 }
 
@@ -583,7 +587,8 @@ struct DirectScratch {
     applied: Vec<f64>,
     lambda: Vec<f64>,
     nrm: Vec<DVec3>,
-    len: Vec<f64>,
+    /// `1 / length` of each segment, 1/m (a division per segment, not one per component).
+    inv_len: Vec<f64>,
     c: Vec<f64>,
     active: Vec<bool>,
     active_estimate: Vec<bool>,
@@ -659,7 +664,7 @@ fn project_direct_in(
     // every element of these is written before it is read
     sized(&mut w.estimate, last);
     sized(&mut w.nrm, last);
-    sized(&mut w.len, last);
+    sized(&mut w.inv_len, last);
     sized(&mut w.c, last);
     sized(&mut w.active, last);
     sized(&mut w.w, n);
@@ -690,7 +695,7 @@ fn project_direct_in(
         {
             let (pos, rest) = (&line.positions[..last + 1], &line.rest_lengths[..last]);
             let (lens, nrms, cs, actives) = (
-                &mut w.len[..last],
+                &mut w.inv_len[..last],
                 &mut w.nrm[..last],
                 &mut w.c[..last],
                 &mut w.active[..last],
@@ -710,9 +715,10 @@ fn project_direct_in(
                 // pull slide the whole line towards the kite in the first iteration (measured:
                 // 3 cm of stretch at the hand).
                 let active = excess > -taut * l_max && len > 0.0;
-                lens[s] = len;
+                let inv_len = 1.0 / len.max(1e-9);
+                lens[s] = inv_len;
                 actives[s] = active;
-                nrms[s] = if active { d / len } else { DVec3::ZERO };
+                nrms[s] = if active { d * inv_len } else { DVec3::ZERO };
                 cs[s] = if active { excess } else { 0.0 };
                 worst = worst.max(excess);
             }
@@ -739,8 +745,8 @@ fn project_direct_in(
         }
         // geometric stiffness of each segment (`tension / len`, kg), each node's from its two
         let tension = if applied_any { &w.applied } else { &w.estimate };
-        let (lens, masses) = (&w.len, &line.masses);
-        let geo = |s: usize| tension[s].max(0.0) / lens[s].max(1e-9);
+        let (inv_lens, masses) = (&w.inv_len, &line.masses);
+        let geo = |s: usize| tension[s].max(0.0) * inv_lens[s];
         let mut g_before = 0.0;
         node_inv_masses(
             kinds,
@@ -807,7 +813,14 @@ fn node_inv_masses(
         let across = inv_across(i);
         w[i] = match kind {
             NodeKind::Free => {
-                let t = (before + after).normalize_or_zero();
+                // (normalised without glam's finiteness test: a sum of unit vectors)
+                let v = before + after;
+                let l2 = v.length_squared();
+                let t = if l2 > 1e-30 {
+                    v * (1.0 / l2.sqrt())
+                } else {
+                    DVec3::ZERO
+                };
                 InvMass::line_node(inv_along[i], across, t)
             }
             NodeKind::Body(_) => body_w[i],
