@@ -402,28 +402,61 @@ const HAND_TENSION_FILTER_S: f32 = 0.1;
 /// `residual[i]` is `m_i a_i - f_i`; `free[i]` says whether node `i` is a free line node
 /// (not the hand, a fixed point or a body).
 pub fn segment_tensions(positions: &[Vec3], residual: &[Vec3], free: &[bool]) -> Vec<f32> {
+    let mut t = Vec::new();
+    segment_tensions_into(
+        positions,
+        residual,
+        free,
+        &mut SegmentTensionScratch::default(),
+        &mut t,
+    );
+    t
+}
+
+/// Working arrays of [`segment_tensions_into`].
+#[derive(Debug, Default)]
+pub struct SegmentTensionScratch {
+    d: Vec<Vec3>,
+    diag: Vec<f32>,
+    upper: Vec<f32>,
+    rhs: Vec<f32>,
+}
+
+/// [`segment_tensions`] into `t`, with working arrays that are kept from call to call.
+pub fn segment_tensions_into(
+    positions: &[Vec3],
+    residual: &[Vec3],
+    free: &[bool],
+    scratch: &mut SegmentTensionScratch,
+    t: &mut Vec<f32>,
+) {
     let n = positions.len();
     assert!(
         residual.len() == n && free.len() == n,
         "segment_tensions: lengths differ"
     );
     let m = n - 1;
-    let d: Vec<Vec3> = positions
-        .windows(2)
-        .map(|w| (w[1] - w[0]).normalize_or_zero())
-        .collect();
+    let SegmentTensionScratch {
+        d,
+        diag,
+        upper,
+        rhs,
+    } = scratch;
+    for v in [&mut *diag, &mut *upper, &mut *rhs] {
+        v.clear();
+        v.resize(m, 0.0);
+    }
+    d.clear();
+    d.resize(m, Vec3::ZERO);
+    for (dj, w) in d.iter_mut().zip(positions.windows(2)) {
+        *dj = (w[1] - w[0]).normalize_or_zero();
+    }
     let fr = |i: usize| if free[i] { 1.0f32 } else { 0.0 };
-    // rows j = 0..m: diag, lower (coefficient of T_(j-1)), upper (of T_(j+1)), rhs
-    let mut diag = vec![0.0f32; m];
-    let mut lower = vec![0.0f32; m];
-    let mut upper = vec![0.0f32; m];
-    let mut rhs = vec![0.0f32; m];
+    // rows j = 0..m: diag, upper (coefficient of T_(j+1), and of T_j in row j + 1: the normal
+    // equations are symmetric), rhs
     for j in 0..m {
         // a tiny ridge keeps a segment with no free node beside it at zero tension
         diag[j] = fr(j) + fr(j + 1) + 1e-6;
-        if j > 0 {
-            lower[j] = -fr(j) * d[j].dot(d[j - 1]);
-        }
         if j + 1 < m {
             upper[j] = -fr(j + 1) * d[j].dot(d[j + 1]);
         }
@@ -431,16 +464,16 @@ pub fn segment_tensions(positions: &[Vec3], residual: &[Vec3], free: &[bool]) ->
     }
     // Thomas algorithm
     for j in 1..m {
-        let w = lower[j] / diag[j - 1];
+        let w = upper[j - 1] / diag[j - 1];
         diag[j] -= w * upper[j - 1];
         rhs[j] -= w * rhs[j - 1];
     }
-    let mut t = vec![0.0f32; m];
+    t.clear();
+    t.resize(m, 0.0);
     t[m - 1] = rhs[m - 1] / diag[m - 1];
     for j in (0..m - 1).rev() {
         t[j] = (rhs[j] - upper[j] * t[j + 1]) / diag[j];
     }
-    t
 }
 
 /// Aerodynamic drag on the segment from `a` to `b` moving at `v_seg`: cylinder cross-flow drag of

@@ -65,7 +65,10 @@ use std::cell::RefCell;
 
 use glam::{DMat3, DVec3, Vec3};
 
-use super::line::{segment_tensions, BodyLink, KiteEnd, Line, LineEnd, LineEnv, StrainLimiting};
+use super::line::{
+    segment_tensions_into, BodyLink, KiteEnd, Line, LineEnd, LineEnv, SegmentTensionScratch,
+    StrainLimiting,
+};
 use super::mass_spring::spring_force;
 pub use super::string_xpbd::external_forces;
 
@@ -112,6 +115,7 @@ struct StepScratch {
     goal: GoalScratch,
     saved: Vec<Vec3>,
     saved_impulses: Vec<Vec3>,
+    tensions: TensionScratch,
 }
 
 thread_local! {
@@ -157,6 +161,7 @@ fn step_in(
         goal,
         saved,
         saved_impulses,
+        tensions,
     } = scratch;
     node_kinds_into(line, links, kinds);
     let kinds = &kinds[..];
@@ -261,7 +266,7 @@ fn step_in(
             l.tension_n = l.positional_impulse.length() / (dt * dt);
         }
     }
-    report_tensions(line, kinds, links, v_old, &forces, dt);
+    report_tensions(line, kinds, links, v_old, &forces, dt, tensions);
 }
 
 /// The thesis' strain limiting (Fig. 4.4) by sweeps over segments `0..last`.
@@ -289,25 +294,41 @@ fn sweep_strain_limit(line: &mut Line, kinds: &[NodeKind], links: &mut [BodyLink
 /// the bodies' impulses (exact in statics: a hanging mass gives its weight plus the line's, a
 /// kite its pull). With a fixed end the same balance is split between pulls along the two end
 /// segments (+1.6 % on `line-catenary`). The per-segment tensions (`Line::segment_tensions_n`)
-/// are the least-squares string fit of the motion ([`segment_tensions`]), which node jitter
+/// are the least-squares string fit of the motion ([`segment_tensions`](super::line::segment_tensions)), which node jitter
 /// biases low (7 to 28 % on pinned catenaries).
-pub(crate) fn report_tensions(
+fn report_tensions(
     line: &mut Line,
     kinds: &[NodeKind],
     links: &[BodyLink],
     v_old: &[Vec3],
     forces: &[Vec3],
     dt: f32,
+    scratch: &mut TensionScratch,
 ) {
     let n = line.positions.len();
-    let free: Vec<bool> = kinds.iter().map(|k| *k == NodeKind::Free).collect();
-    let residual: Vec<Vec3> = (0..n)
-        .map(|i| line.masses[i] * (line.velocities[i] - v_old[i]) / dt - forces[i])
-        .collect();
+    let inv_dt = 1.0 / dt;
+    let TensionScratch {
+        free,
+        residual,
+        fit,
+    } = scratch;
+    free.clear();
+    free.extend(kinds.iter().map(|k| *k == NodeKind::Free));
+    residual.clear();
+    residual.extend(
+        (0..n).map(|i| (line.masses[i] * inv_dt) * (line.velocities[i] - v_old[i]) - forces[i]),
+    );
     // (the projection's summed multipliers are no tension: between two fixed points the line's
     // uniform pull is nearly free under the geometric stiffness, measured at 150 N on a 0.45 N
     // catenary)
-    let t = segment_tensions(&line.positions, &residual, &free);
+    segment_tensions_into(
+        &line.positions,
+        residual,
+        free,
+        fit,
+        &mut line.segment_tensions_n,
+    );
+    let t = &line.segment_tensions_n;
     let mut h: Vec3 = (0..n).filter(|i| free[*i]).map(|i| residual[i]).sum();
     // the end spring's reaction is already among the forces on the line
     h += links.iter().map(|l| l.positional_impulse).sum::<Vec3>() / (dt * dt);
@@ -332,7 +353,14 @@ pub(crate) fn report_tensions(
     };
     line.filter_hand_tension(hand, dt);
     line.tension_end_n = end.max(0.0);
-    line.segment_tensions_n = t;
+}
+
+/// Working arrays of [`report_tensions`].
+#[derive(Default)]
+struct TensionScratch {
+    free: Vec<bool>,
+    residual: Vec<Vec3>,
+    fit: SegmentTensionScratch,
 }
 
 /// Goal position of every node: the average of the goals of the chain regions (half-width `w`)
