@@ -48,15 +48,16 @@
 //! uniformly curved arc the averaged goals fall on the arc, so only changes of curvature are
 //! resisted, and the error shows on tight curves (`catenary_sweep` in `tests/lines.rs`, sag error
 //! at 1/30, 1/60, 1/120, 1/240 s, 1.5 g/m, 0.1 m segments):
-//! - span 1 m, length 1.2 m (bottom radius 0.5 m): -2.3, -9.5, -63, -90 %: the trap;
-//! - span 5 m, 5.5 m (3.3 m): -0.9, -0.8, -0.2, +0.8 %; span 10 m, 10.5 m (9.2 m): under 0.8 %;
-//! - span 20 m, 20.4 m (29 m, the `line-catenary` scene): +22 % at 1/30 s (see below), then
-//!   -0.7, -0.5, -0.7 %; alpha from 0 to 0.8 changes it by 0.01 %;
-//! - span 30 m, 30.15 m (87 m): +77 % at 1/30 s, -2.5 % at 1/60 s, -1.6 % at 1/120 s.
+//! - span 1 m, length 1.2 m (bottom radius 0.5 m): -1.9, -9.2, -63, -90 %: the trap;
+//! - span 5 m, 5.5 m (3.3 m): -1.1, -0.8, 0.0, +1.0 %; span 10 m, 10.5 m (9.2 m): under 0.7 %;
+//! - span 20 m, 20.4 m (29 m, the `line-catenary` scene): -0.04 % at 1/30 s (see below), then
+//!   -0.23, -0.24, -0.14 %; alpha from 0 to 0.8 changed it by 0.01 %;
+//! - span 30 m, 30.15 m (87 m): +73 % at 1/30 s, +0.03 % at 1/60 s, -0.02 % at 1/120 s.
 //! A kite line at flying tension has a radius of hundreds of metres, so the trap does not bite
 //! there. What does: on long, nearly straight lines pinned at both ends at large dt the
 //! projection with its diagonal geometric stiffness can run away; such a step falls back to the
-//! sweeps (finite, but the last segments stay stretched: 30 % at 30 m and 1/60 s). With a kite
+//! sweeps (finite, but the last segments stay stretched: largest strain 9 % at 20 m and 1/30 s,
+//! 380 % at 30 m and 1/30 s, 2 to 3 % at 30 m and 1/120 or 1/240 s). With a kite
 //! on the end (a body, not a fixed point) it converged in every case measured.
 //! The end tensions of a pinned line come from its momentum balance split along the two end
 //! segments: +1.6 % on `line-catenary` at 60 Hz.
@@ -756,12 +757,16 @@ fn project_direct_in(
             break;
         }
         if first {
-            // tension estimate without geometric stiffness, not applied
-            let ia = &w.inv_along;
-            node_inv_masses(kinds, &w.body_w, &w.nrm, last, ia, |i| ia[i], &mut w.w);
+            // tension estimate without geometric stiffness (a line node's inverse mass is then
+            // 1/m whatever the direction), not applied
+            let (ia, body_w) = (&w.inv_along, &w.body_w);
             w.active_estimate.clone_from(&w.active);
             solve_tridiagonal(
-                &w.w,
+                |i, v| match kinds[i] {
+                    NodeKind::Free => ia[i] * v,
+                    NodeKind::Body(_) => body_w[i].apply(v),
+                    NodeKind::Hand | NodeKind::Fixed => DVec3::ZERO,
+                },
                 &w.nrm,
                 &w.c,
                 &mut w.active_estimate,
@@ -790,8 +795,9 @@ fn project_direct_in(
             },
             &mut w.w,
         );
+        let wm = &w.w;
         solve_tridiagonal(
-            &w.w,
+            |i, v| wm[i].apply(v),
             &w.nrm,
             &w.c,
             &mut w.active,
@@ -860,8 +866,9 @@ fn node_inv_masses(
 
 /// Solves the tridiagonal system of [`project_direct`] for the active segments (dropping any
 /// that would push), writing the impulses into `lambda` (0 for inactive segments).
+/// `w_times(i, v)` is `W_i v`, node `i`'s inverse mass applied to `v`.
 fn solve_tridiagonal(
-    wm: &[InvMass],
+    w_times: impl Fn(usize, DVec3) -> DVec3,
     nrm: &[DVec3],
     c: &[f64],
     active: &mut [bool],
@@ -870,18 +877,13 @@ fn solve_tridiagonal(
     lambda: &mut Vec<f64>,
 ) {
     let lambda = sized(lambda, last);
-    let (nrm, c, active, wm) = (
-        &nrm[..last],
-        &c[..last],
-        &mut active[..last],
-        &wm[..last + 1],
-    );
+    let (nrm, c, active) = (&nrm[..last], &c[..last], &mut active[..last]);
     // the coefficients do not change as segments are dropped: computed once
     let dgs = sized(&mut tri.dg, last);
     let off = sized(&mut tri.off, last);
     for s in 0..last {
         let n_s = nrm[s];
-        let wn = wm[s + 1].apply(n_s);
+        let wn = w_times(s + 1, n_s);
         off[s] = if s + 1 < last {
             -wn.dot(nrm[s + 1])
         } else {
@@ -891,7 +893,7 @@ fn solve_tridiagonal(
         if !active[s] {
             continue;
         }
-        let dg = n_s.dot(wm[s].apply(n_s)) + n_s.dot(wn);
+        let dg = n_s.dot(w_times(s, n_s)) + n_s.dot(wn);
         if dg <= 0.0 {
             active[s] = false; // between two kinematic nodes: nothing can move
             continue;
