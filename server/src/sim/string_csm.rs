@@ -60,7 +60,7 @@
 //! 380 % at 30 m and 1/30 s, 2 to 3 % at 30 m and 1/120 or 1/240 s). With a kite
 //! on the end (a body, not a fixed point) it converged in every case measured.
 //! The end tensions of a pinned line come from its momentum balance split along the two end
-//! segments: +1.6 % on `line-catenary` at 60 Hz.
+//! segments: +1.1 % on `line-catenary` at 60 Hz.
 
 use std::cell::RefCell;
 
