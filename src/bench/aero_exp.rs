@@ -3,8 +3,12 @@
 //!
 //! `kitefest bench aero --aspect-ratio 1 --alpha 15 --aero table --json`
 
+use glam::{DVec3, Mat3, Vec3};
 use kitefest_server::experiments::aero_exp::{self, PlateResult, PlateSpec, SphRun};
-use kitefest_server::sim::sph::SphParams;
+use kitefest_server::sim::akinci::{Coupling, SensorSet};
+use kitefest_server::sim::sph::{SphParams, SphWind};
+use kitefest_server::sim::wind::{AmbientWind, WindParams};
+use kitefest_server::sim::AIR_DENSITY_KG_M3;
 
 #[derive(clap::Args)]
 pub struct AeroArgs {
@@ -31,6 +35,17 @@ pub struct AeroArgs {
     /// SPH: artificial sound speed, m/s.
     #[arg(long)]
     pub sound_speed: Option<f64>,
+    /// SPH: sigma, the wind-kite friction coefficient of eqs. 5.17/5.18 (default: the preset's).
+    #[arg(long)]
+    pub sensor_friction: Option<f64>,
+    /// SPH: the sensor pressure along the sheet's normal (true, the default) or along the
+    /// sensor-particle line as the thesis writes 5.15 (false).
+    #[arg(long)]
+    pub pressure_along_normal: Option<bool>,
+    /// SPH: also split the force into its pressure (5.15), friction (5.17) and sheet-stop (5.2)
+    /// parts, each into its components normal and tangential to the plate.
+    #[arg(long)]
+    pub split: bool,
     /// SPH: simulated seconds (the force is averaged over the last 60 %).
     #[arg(long, default_value_t = 1.5)]
     pub seconds: f64,
@@ -115,12 +130,23 @@ pub fn run(a: AeroArgs) -> anyhow::Result<()> {
                 average_from_s: 0.4 * a.seconds,
                 ..SphRun::default()
             };
-            aero_exp::plate_sph(
-                spec,
-                sph_with(a.spacing, a.support_over_spacing, a.sound_speed),
-                run,
-                1,
-            )
+            let mut params = sph_with(a.spacing, a.support_over_spacing, a.sound_speed);
+            if let Some(s) = a.sensor_friction {
+                anyhow::ensure!(
+                    (0.0..=10.0).contains(&s),
+                    "--sensor-friction: {s} outside [0, 10]"
+                );
+                params.sensor_friction = s as f32;
+            }
+            if let Some(b) = a.pressure_along_normal {
+                params.sensor_pressure_along_normal = b;
+            }
+            if a.split {
+                let s = plate_split(spec, params, run);
+                println!("{}", serde_json::to_string_pretty(&s)?);
+                return Ok(());
+            }
+            aero_exp::plate_sph(spec, params, run, 1)
         }
         other => anyhow::bail!("--aero: unknown model `{other}` (table, sph)"),
     };
@@ -130,6 +156,127 @@ pub fn run(a: AeroArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&r)?);
     }
     Ok(())
+}
+
+/// A force split normal and tangential to the plate, as coefficients of q A.
+#[derive(serde::Serialize)]
+pub struct Parts {
+    /// Along the plate's normal, pointing downwind.
+    pub normal: f64,
+    /// In the plate's plane (its component along the wind's projection on the plate: positive
+    /// downwind).
+    pub tangential: f64,
+    pub cl: f64,
+    pub cd: f64,
+}
+
+/// The held plate's mean force split by origin.
+#[derive(serde::Serialize)]
+pub struct Split {
+    pub spec: PlateSpec,
+    pub total: Parts,
+    /// Sensor pressure on the wind (5.15), its reaction (5.16).
+    pub pressure: Parts,
+    /// Sensor friction (5.17, 5.18), its reaction (5.19).
+    pub friction: Parts,
+    /// The rest: the momentum stopped at the sheet (5.2), plus the difference between the
+    /// end-of-step sample of the two parts above and their mean over the step's sub-steps.
+    pub sheet_stop: Parts,
+}
+
+/// The plate of `aero_exp::plate_sph`, with its force split: after each step, the pressure and
+/// friction forces of the sensors on the wind are evaluated again from the step's final state (a
+/// sample of what the sub-steps summed); the sheet stop is what remains of the total.
+pub fn plate_split(spec: PlateSpec, params: SphParams, run: SphRun) -> Split {
+    let k = aero_exp::plate_kite(&spec);
+    let rot = Mat3::from_quat(k.state.orientation);
+    let mut sensors = SensorSet::new();
+    let positions: Vec<Vec3> = k.sensor_positions().collect();
+    let mut normal = Vec3::ZERO;
+    for face in &k.faces {
+        let n = rot * face.normal_b;
+        normal = n;
+        for i in face.first..face.first + face.count {
+            sensors.push(positions[i], Vec3::ZERO, k.sensor_mass_kg[i], n, 0);
+        }
+    }
+    // Normal pointing downwind, tangent: the wind's direction in the plate's plane.
+    if normal.x < 0.0 {
+        normal = -normal;
+    }
+    let in_plane = Vec3::X - normal * normal.x;
+    let tangent = if in_plane.length() > 1e-3 {
+        in_plane.normalize()
+    } else {
+        Vec3::Y
+    };
+    let ambient = AmbientWind::new(WindParams {
+        speed_m_s: spec.wind_m_s as f32,
+        ..WindParams::default()
+    });
+    let (c, gamma) = (params.sound_speed_m_s, params.exponent);
+    let mut wind = SphWind::new(params.clone(), 1);
+    wind.set_focus(&[k.state.position]);
+    let rho0 = wind.rest_density();
+    let b = rho0 * c * c / gamma;
+    let kern = *wind.kernels();
+    let m = wind.particle_mass_kg();
+    let only_f = Coupling::new(&params, rho0);
+    let only_p = Coupling {
+        friction_sigma: 0.0,
+        ..only_f
+    };
+    let steps = (run.sim_s / run.dt_s).round() as usize;
+    let (mut tot, mut pre, mut fri, mut n_avg) = (DVec3::ZERO, DVec3::ZERO, DVec3::ZERO, 0usize);
+    for s in 0..steps {
+        let t = s as f64 * run.dt_s;
+        wind.step(run.dt_s as f32, &ambient, t as f32, &mut sensors);
+        if t + run.dt_s <= run.average_from_s {
+            continue;
+        }
+        tot += sensors.total_force().as_dvec3();
+        let (xs, vs, rho) = (wind.positions(), wind.velocities(), wind.densities());
+        for ((x, v), &r) in xs.iter().zip(vs).zip(rho) {
+            let p = (b * ((r / rho0).powf(gamma) - 1.0)).max(0.0);
+            let pt = p / (r * r);
+            for (si, sx) in sensors.positions.iter().enumerate() {
+                let d = *x - *sx;
+                let len = d.length();
+                if len >= kern.h_m {
+                    continue;
+                }
+                let psi = rho0 * sensors.volumes[si];
+                let vr = *v - sensors.velocities[si];
+                let n = sensors.normals[si];
+                // The sensor feels minus the force on the wind (5.16, 5.19).
+                pre -= only_p
+                    .force_on_wind(&kern, d, len, vr, n, psi, m, r, pt)
+                    .as_dvec3();
+                fri -= only_f
+                    .force_on_wind(&kern, d, len, vr, n, psi, m, r, 0.0)
+                    .as_dvec3();
+            }
+        }
+        n_avg += 1;
+    }
+    let q_a =
+        0.5 * AIR_DENSITY_KG_M3 as f64 * spec.wind_m_s * spec.wind_m_s * aero_exp::PLATE_AREA_M2;
+    let parts = |f: DVec3| {
+        let f = f / n_avg.max(1) as f64;
+        Parts {
+            normal: f.dot(normal.as_dvec3()) / q_a,
+            tangential: f.dot(tangent.as_dvec3()) / q_a,
+            cl: f.y / q_a,
+            cd: f.x / q_a,
+        }
+    };
+    Split {
+        spec,
+        total: parts(tot),
+        pressure: parts(pre),
+        friction: parts(fri),
+        sheet_stop: parts(tot - pre - fri),
+    }
 }
 
 // ---------------------------------------------------------------------------------------------

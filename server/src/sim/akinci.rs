@@ -26,6 +26,7 @@ use rayon::prelude::*;
 
 use super::grid::NeighbourGrid;
 use super::kernels::Kernels;
+use super::sph::SphParams;
 
 /// The sensor particles of every SPH kite, struct of arrays. The world fills the inputs each step;
 /// the wind fills `forces`.
@@ -50,6 +51,9 @@ pub struct SensorSet {
     /// Distance to the nearest sensor of the same kite, m: the reach of a sensor's share of the
     /// sheet in the crossing check (5.2).
     pub patch_radius_m: Vec<f32>,
+    /// Rate of turn of each sensor's normal, 1/s, from its face's rigid motion (see
+    /// [`SensorSet::update_geometry`]).
+    pub normal_rates: Vec<Vec3>,
 }
 
 impl SensorSet {
@@ -75,6 +79,7 @@ impl SensorSet {
         self.forces.clear();
         self.volumes.clear();
         self.patch_radius_m.clear();
+        self.normal_rates.clear();
     }
 
     /// Adds one sensor.
@@ -89,6 +94,11 @@ impl SensorSet {
         self.masses.push(mass_kg);
         self.normals.push(normal.normalize_or(Vec3::X));
         self.owner.push(owner);
+    }
+
+    /// Normal of sensor `k` at `t_s` into the step, turned at its rate.
+    pub fn normal_at(&self, k: usize, t_s: f32) -> Vec3 {
+        (self.normals[k] + self.normal_rates[k] * t_s).normalize()
     }
 
     /// Sum of `forces`, N.
@@ -111,25 +121,51 @@ impl SensorSet {
         let pos = &self.positions;
         let mass = &self.masses;
         let owner = &self.owner;
+        let vel = &self.velocities;
+        let nor = &self.normals;
         self.volumes.resize(n, 0.0);
         self.patch_radius_m.resize(n, 0.0);
+        self.normal_rates.resize(n, Vec3::ZERO);
         self.volumes
             .par_iter_mut()
             .zip(self.patch_radius_m.par_iter_mut())
+            .zip(self.normal_rates.par_iter_mut())
             .enumerate()
-            .for_each(|(i, (v, patch))| {
+            .for_each(|(i, ((v, patch), rate))| {
                 let mut sum = 0.0f32;
                 let mut nearest2 = f32::INFINITY;
+                // The normal's rate on a rigid face: (omega x n) . dr = -(dv . n) for every pair
+                // of sensors of the face; least squares over the in-plane basis (t1, t2).
+                let ni = nor[i];
+                let t1 = ni.any_orthonormal_vector();
+                let t2 = ni.cross(t1);
+                let (mut a11, mut a12, mut a22, mut b1, mut b2) = (0.0f32, 0.0, 0.0, 0.0, 0.0);
                 grid.for_each_range(pos[i], k.h_m, |s, e| {
                     for &j in &grid.sorted[s..e] {
                         let j = j as usize;
-                        let r2 = (pos[i] - pos[j]).length_squared();
+                        let dr = pos[j] - pos[i];
+                        let r2 = dr.length_squared();
                         sum += mass[j] * k.poly6_r2(r2);
                         if j != i && owner[j] == owner[i] && r2 > 1e-12 {
                             nearest2 = nearest2.min(r2);
+                            if nor[j].dot(ni) > 0.9999 {
+                                let (p, q) = (dr.dot(t1), dr.dot(t2));
+                                let rhs = -(vel[j] - vel[i]).dot(ni);
+                                a11 += p * p;
+                                a12 += p * q;
+                                a22 += q * q;
+                                b1 += p * rhs;
+                                b2 += q * rhs;
+                            }
                         }
                     }
                 });
+                let det = a11 * a22 - a12 * a12;
+                *rate = if det > 1e-12 * (a11 + a22).powi(2) && det > 0.0 {
+                    t1 * ((a22 * b1 - a12 * b2) / det) + t2 * ((a11 * b2 - a12 * b1) / det)
+                } else {
+                    Vec3::ZERO
+                };
                 *v = mass[i] / sum;
                 // The patch reaches the nearest neighbour, so patches overlap and leave no gap on a
                 // rectangular lattice of aspect ratio up to sqrt(3); a lone sensor claims half a kernel
@@ -150,18 +186,32 @@ impl SensorSet {
 pub struct Coupling {
     /// rho_0 of the wind, kg/m^3.
     pub rest_density: f32,
-    /// sigma, the viscosity coefficient between wind and kite (table 7.4: 1.0).
+    /// sigma, the viscosity coefficient between wind and kite (see [`SphParams::sensor_friction`]).
     pub friction_sigma: f32,
     /// c_s in the viscous factor, m/s (thesis: 90).
     pub friction_sound_speed_m_s: f32,
     /// epsilon of 5.18 (thesis: 0.01).
     pub epsilon: f32,
+    /// Whether the sensor pressure (5.15) acts along the sheet's normal (see
+    /// [`SphParams::sensor_pressure_along_normal`]) rather than along the sensor-particle line.
+    pub pressure_along_normal: bool,
 }
 
 impl Coupling {
+    /// The coupling of a wind of `params` at rest density `rest_density`.
+    pub fn new(params: &SphParams, rest_density: f32) -> Self {
+        Self {
+            rest_density,
+            friction_sigma: params.sensor_friction,
+            friction_sound_speed_m_s: params.friction_sound_speed_m_s,
+            epsilon: 0.01,
+            pressure_along_normal: params.sensor_pressure_along_normal,
+        }
+    }
+
     /// Force of sensor k on wind particle i (5.15 + 5.17); the sensor feels minus this (5.16,
-    /// 5.19). `r = x_i - x_k`, `v_rel = v_i - v_k`, `psi = rho_0 V_k`, `pressure_term = p_i /
-    /// rho_i^2`, `m_i` the wind particle's mass.
+    /// 5.19). `r = x_i - x_k`, `v_rel = v_i - v_k`, `n` the sensor's unit normal, `psi = rho_0
+    /// V_k`, `pressure_term = p_i / rho_i^2`, `m_i` the wind particle's mass.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     pub fn force_on_wind(
@@ -170,6 +220,7 @@ impl Coupling {
         r: Vec3,
         len: f32,
         v_rel: Vec3,
+        n: Vec3,
         psi: f32,
         m_i: f32,
         rho_i: f32,
@@ -184,24 +235,50 @@ impl Coupling {
         } else {
             0.0
         };
-        grad * (-m_i * psi * (pressure_term + pi))
+        let grad_p = if self.pressure_along_normal {
+            n * grad.dot(n)
+        } else {
+            grad
+        };
+        (grad_p * pressure_term + grad * pi) * (-m_i * psi)
     }
 }
+
+/// Half-thickness of the sheet in the distance check, m: well above the rounding of f32 positions
+/// a few tens of metres from the origin (~1e-6 m), well below the offset at which a stopped
+/// particle is put back (1e-3 of the spacing).
+pub const ON_SHEET_M: f32 = 1e-5;
 
 /// The distance check of 5.2 for one wind particle against one sensor over one sub-step.
 ///
 /// `x0`, `x1`: particle at the start and (tentatively) the end of the sub-step; `s0`, `s1`: the
-/// sensor then; `n` its normal; `patch` its patch radius. Returns the signed distances
+/// sensor then; `n0`, `n1` its normal then; `patch` its patch radius. With each sensor's plane
+/// turned with the sheet, the sensors of one flat face agree on which side a particle is (with
+/// the step's normal at both ends, neighbouring sensors of a turning kite disagreed by up to 1e-4
+/// m, and a particle sliding along the sheet was pushed to and fro between them: measured). Returns the signed distances
 /// `(d0, d1)` to the sensor's plane when the particle goes from one side to the other within the
 /// patch (a crossing), else `None`.
+///
+/// A particle that starts within [`ON_SHEET_M`] of the plane is on the sheet and may leave it to
+/// either side: its side is below the rounding of sensor positions, so sensors of one flat sheet
+/// would disagree on it (measured: a particle at d0 = -9e-8 m, put on the + side against one
+/// sensor, then counted as crossing against its neighbour).
 #[inline]
-pub fn crossing(x0: Vec3, x1: Vec3, s0: Vec3, s1: Vec3, n: Vec3, patch: f32) -> Option<(f32, f32)> {
-    let d0 = (x0 - s0).dot(n);
-    let d1 = (x1 - s1).dot(n);
-    if d0 == 0.0 || (d0 > 0.0) == (d1 > 0.0) && d1 != 0.0 {
+pub fn crossing(
+    x0: Vec3,
+    x1: Vec3,
+    s0: Vec3,
+    s1: Vec3,
+    n0: Vec3,
+    n1: Vec3,
+    patch: f32,
+) -> Option<(f32, f32)> {
+    let d0 = (x0 - s0).dot(n0);
+    let d1 = (x1 - s1).dot(n1);
+    if d0.abs() <= ON_SHEET_M || (d0 > 0.0) == (d1 > 0.0) && d1 != 0.0 {
         return None;
     }
-    let lateral = (x1 - s1) - d1 * n;
+    let lateral = (x1 - s1) - d1 * n1;
     if lateral.length_squared() > patch * patch {
         return None;
     }

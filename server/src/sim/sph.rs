@@ -66,8 +66,12 @@ pub struct SphParams {
     /// spread by 2 m/s within a second); a bulk viscosity that acts only between approaching
     /// particles damps them without making the wind as viscous as honey.
     pub artificial_viscosity: f32,
-    /// sigma, wind-kite friction coefficient (table 7.4: 1.0).
+    /// sigma, wind-kite friction coefficient of 5.17/5.18 (table 7.4: 1.0; see `thesis()` for
+    /// the default).
     pub sensor_friction: f32,
+    /// Whether the sensor pressure (5.15) pushes along the sheet's normal (true) or, as the
+    /// thesis writes it, along the line from sensor to particle (false). See `thesis()`.
+    pub sensor_pressure_along_normal: bool,
     /// c_s in the friction's viscous factor, m/s (thesis 5.3: 90).
     pub friction_sound_speed_m_s: f32,
     /// Courant number: sub-step <= cfl * d / (c + v_max).
@@ -118,7 +122,8 @@ impl SphParams {
             exponent: 1.0,
             viscosity: 0.01,
             artificial_viscosity: 0.1,
-            sensor_friction: 1.0,
+            sensor_friction: 0.0025,
+            sensor_pressure_along_normal: true,
             friction_sound_speed_m_s: 90.0,
             cfl: 0.4,
             max_substeps: 32,
@@ -236,6 +241,9 @@ pub struct SphWind {
     sensor_grid: NeighbourGrid,
     sensor_x0: Vec<Vec3>,
     sensor_x1: Vec<Vec3>,
+    /// Sensor normals at the start and end of the sub-step (the sheet turns with the kite).
+    sensor_n0: Vec<Vec3>,
+    sensor_n1: Vec<Vec3>,
     sensor_acc: Vec<[f64; 3]>,
     chunks: Vec<Chunk>,
     focus: Vec<Vec3>,
@@ -289,6 +297,8 @@ impl SphWind {
             sensor_grid: NeighbourGrid::new(),
             sensor_x0: Vec::new(),
             sensor_x1: Vec::new(),
+            sensor_n0: Vec::new(),
+            sensor_n1: Vec::new(),
             sensor_acc: Vec::new(),
             chunks: Vec::new(),
             focus: Vec::new(),
@@ -517,6 +527,12 @@ impl SphWind {
             self.sensor_x0.push(*x + *v * t0);
             self.sensor_x1.push(*x + *v * t1);
         }
+        self.sensor_n0.clear();
+        self.sensor_n1.clear();
+        for k in 0..sensors.len() {
+            self.sensor_n0.push(sensors.normal_at(k, t0));
+            self.sensor_n1.push(sensors.normal_at(k, t1));
+        }
     }
 
     /// Counting sort into cells and permutation of the particle arrays into cell order.
@@ -653,12 +669,7 @@ impl SphWind {
         // Monaghan's Pi_ij = -nu (v_ij . x_ij) / (|x_ij|^2 + eps h^2), nu = 2 alpha h c / (rho_i + rho_j).
         let av = 2.0 * self.params.artificial_viscosity * k.h_m * self.params.sound_speed_m_s;
         let av_eps = 0.01 * k.h2;
-        let coupling = Coupling {
-            rest_density: self.rest_density,
-            friction_sigma: self.params.sensor_friction,
-            friction_sound_speed_m_s: self.params.friction_sound_speed_m_s,
-            epsilon: 0.01,
-        };
+        let coupling = Coupling::new(&self.params, self.rest_density);
         let rho0 = self.rest_density;
         let pos = &self.positions;
         let vel = &self.velocities;
@@ -666,6 +677,7 @@ impl SphWind {
         let pt = &self.pressure_terms;
         let sx = &self.sensor_x0;
         let sv = &sensors.velocities;
+        let sn = &sensors.normals;
         let vol = &sensors.volumes;
         let n_chunks = n.div_ceil(CHUNK);
         self.accels[..n]
@@ -712,6 +724,7 @@ impl SphWind {
                             r,
                             len,
                             vi - sv[su],
+                            sn[su],
                             rho0 * vol[su],
                             m,
                             rhoi,
@@ -745,7 +758,7 @@ impl SphWind {
         self.sensor_grid.build(&self.sensor_x1, self.kernels.h_m);
         let sgrid = &self.sensor_grid;
         let (sx0, sx1) = (&self.sensor_x0, &self.sensor_x1);
-        let sn = &sensors.normals;
+        let (sn0, sn1) = (&self.sensor_n0, &self.sensor_n1);
         let sv = &sensors.velocities;
         let patch = &sensors.patch_radius_m;
         let h = self.kernels.h_m;
@@ -779,16 +792,16 @@ impl SphWind {
                                 for &k in &sgrid.sorted[s..e] {
                                     let k = k as usize;
                                     if hit.is_none() {
-                                        if let Some(c) =
-                                            crossing(x0, x1, sx0[k], sx1[k], sn[k], patch[k])
-                                        {
+                                        if let Some(c) = crossing(
+                                            x0, x1, sx0[k], sx1[k], sn0[k], sn1[k], patch[k],
+                                        ) {
                                             hit = Some((k, c));
                                         }
                                     }
                                 }
                             });
                             let Some((k, (d0, d1))) = hit else { break };
-                            let nk = sn[k];
+                            let nk = sn1[k];
                             x1 += (offset.copysign(d0) - d1) * nk;
                             let vn = (v - sv[k]).dot(nk);
                             if vn * d0 < 0.0 {
@@ -806,7 +819,8 @@ impl SphWind {
                             for &k in &sgrid.sorted[s..e] {
                                 let k = k as usize;
                                 crossed |=
-                                    crossing(x0, x1, sx0[k], sx1[k], sn[k], patch[k]).is_some();
+                                    crossing(x0, x1, sx0[k], sx1[k], sn0[k], sn1[k], patch[k])
+                                        .is_some();
                             }
                         });
                         ch.crossings += crossed as u64;
