@@ -5,6 +5,7 @@ use std::path::Path;
 use std::sync::OnceLock;
 
 use glam::Vec3;
+use kitefest_server::experiments::aero_exp;
 use kitefest_server::sim::akinci::SensorSet;
 use kitefest_server::sim::kernels::Kernels;
 use kitefest_server::sim::sph::{SphParams, SphWind};
@@ -170,7 +171,7 @@ fn plate_normal_to_stream_feels_air_drag() {
         "plate force {:?} N, expected 0.5 rho v^2 A CD = {expected:.1} N, factor {factor:.3}, substeps {}, particles {}",
         r.mean_force, r.substeps, r.particles
     );
-    // The stated factor: within 1.5 either way of the flat plate's drag in air.
+    // The stated factor: within 1.5 either way of the flat plate's drag in air (measured 0.91).
     assert!(
         factor > 1.0 / 1.5 && factor < 1.5,
         "plate drag {factor:.3} times 0.5 rho v^2 A CD"
@@ -180,6 +181,35 @@ fn plate_normal_to_stream_feels_air_drag() {
         "a symmetric plate feels no side force: {:?}",
         r.mean_force
     );
+}
+
+#[test]
+fn plate_at_45_degrees_feels_a_force_normal_to_it() {
+    // A flat plate's force stands nearly normal to it once the flow has separated (CD/CL close to
+    // tan(alpha), the wind-tunnel file's note); skin friction is a small tangential part. At 45
+    // degrees the normal points 45 degrees above the wind. Measured 43.7 degrees with the normal
+    // sensor pressure and sigma = 0.0025; 24 degrees with the thesis' form and sigma = 1.0, whose
+    // friction pushed the plate along the stream.
+    let spec = aero_exp::PlateSpec {
+        alpha_deg: 45.0,
+        aspect_ratio: 1.0,
+        wind_m_s: 8.0,
+        sensors_per_side: 13,
+    };
+    let r = aero_exp::plate_sph(spec, SphParams::thesis(), aero_exp::SphRun::default(), 1);
+    assert!(r.finite, "plate run not finite");
+    let angle = r.cl.atan2(r.cd).to_degrees();
+    println!(
+        "plate at 45 deg: CL {:.3} CD {:.3}, force {angle:.1} deg above the wind",
+        r.cl, r.cd
+    );
+    assert!(
+        (angle - 45.0).abs() < 8.0,
+        "force {angle:.1} deg above the wind, the plate's normal is at 45"
+    );
+    // And of a plate's magnitude: the normal coefficient between 0.5 and 1.5 (1.17 normal to the wind).
+    let cn = r.cl.hypot(r.cd);
+    assert!(cn > 0.5 && cn < 1.5, "normal coefficient {cn:.3}");
 }
 
 #[test]
@@ -288,11 +318,11 @@ fn thesis_single_on_sph_flies_and_no_particle_crosses_the_sail() {
 }
 
 #[test]
-#[ignore = "fails: on SPH the train's upper kite comes down (measured: lower 1.74 m, middle 0.94 m, upper 0.20 m = the floor, over 15-20 s)"]
 fn thesis_train_on_sph_keeps_its_three_kites_airborne() {
     // Airborne: held up by the wind, well clear of the floor that holds a grounded kite's centre at
-    // 0.2 m. (On SPH the train trims at a large angle of attack and flies low: the middle kite's
-    // centre measured about 1 m at 20 s.)
+    // 0.2 m (measured over 15-20 s with the normal sensor pressure and sigma = 0.0025: lower kite
+    // about 2.2 m, middle 3.7 m, upper 2.4 m; before, with table 7.4's sigma = 1.0 and 2 m between
+    // the kites, the upper kite lay on the floor).
     let mut w = World::from_scene(&scene("thesis-train"));
     assert!(w.has_sph_wind());
     let mut lowest = [f32::MAX; 3];
@@ -313,7 +343,7 @@ fn thesis_train_on_sph_keeps_its_three_kites_airborne() {
             k.name, k.position.y
         );
         assert!(
-            low > 0.5,
+            low > 1.0,
             "{} not airborne from 15 s to 20 s: lowest {low} m",
             k.name
         );

@@ -14,6 +14,9 @@
 //! - 5.18: the thesis writes `max(v_ij . x_ij, 0)`; Akinci (eq. 11, after Monaghan's artificial
 //!   viscosity) uses `min(v_ij . x_ij, 0)`: friction acts while a wind particle approaches the
 //!   sensor, not (as a sticky pull) while it leaves. We follow Akinci.
+//! - 5.15 pushes along the sensor's normal (`SphParams::sensor_pressure_along_normal`): pressure
+//!   on a thin sheet acts normal to it; along sensor-particle lines the sheet's edges push in its
+//!   plane, a drag a zero-thickness plate does not feel (measured 0.17 q A at 10 deg).
 //! - The viscous factor is `nu = 2 sigma h c_s / (rho_i + rho_0)` (the thesis' form, with the
 //!   sensor's side at the wind's rest density, as Akinci's `2 rho_i` would give at rest).
 //!

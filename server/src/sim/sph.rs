@@ -122,7 +122,14 @@ impl SphParams {
             exponent: 1.0,
             viscosity: 0.01,
             artificial_viscosity: 0.1,
+            // Table 7.4's sigma = 1.0 is physically wrong here: at the 12 cm spacing the friction
+            // stops a layer a kernel radius thick (a real boundary layer is millimetres thick), and
+            // it made 62 % of a plate's force at 90 deg and an edge-on plate's CD 0.25 (measured,
+            // `kitefest bench aero --aero sph --alpha 0 --split --sensor-friction 1`). 0.0025
+            // gives the edge-on plate the wind tunnel's CD ~0.015.
             sensor_friction: 0.0025,
+            // Pressure on a thin sheet acts along its normal; along sensor-particle lines (the
+            // thesis' 5.15) the sheet's edges push in its plane: 0.17 q A tangential at 10 deg.
             sensor_pressure_along_normal: true,
             friction_sound_speed_m_s: 90.0,
             cfl: 0.4,
@@ -970,14 +977,26 @@ impl SphWind {
         }
         let half = 0.5 * p.emitter_side_m;
         let s_emit = s0 - p.emitter_upstream_m;
+        // The stream must fit under the particle cap, or the emitter skips layers and the kites
+        // downstream fly in gaps of vacuum (measured: the train's 6.4 m^2 emitter reached the
+        // 30 000 cap at 1.9 s and its upper kite, starved, fell from 6 m to the ground; with the
+        // cap at 60 000 it stayed at 6 m). The retirement plane comes upstream until the emitter's
+        // lattice, emitter to retirement, would hold 70 % of the cap (the stream slows and widens
+        // at the kites: 30 000 particles filled 4.1 m/m^2... about 1.1 times the lattice's count
+        // per length near the train); never closer than a kernel radius behind the last kite.
+        let area = (a1 - a0 + 2.0 * half) * (b1 - b0 + 2.0 * half);
+        let fit_m = 0.7 * p.max_particles as f32 * p.spacing_m.powi(3) / area.max(1e-6);
+        let s_end = (s1 + p.region_downstream_m)
+            .min(s_emit + fit_m)
+            .max(s1 + p.support_m());
         Some(Region {
             u,
             e1,
             e2,
             s_emit,
             s_kite: p.emitter_upstream_m,
-            s_end: s1 + p.region_downstream_m,
-            s_active: s1 + p.active_downstream_m,
+            s_end,
+            s_active: (s1 + p.active_downstream_m).min(s_end),
             a0: a0 - half,
             a1: a1 + half,
             b0: b0 - half,
