@@ -738,11 +738,12 @@ fn aero_words(methods: &[MethodRuns]) -> String {
         if cl < 0.5 * data_cl {
             s += &format!(
                 "**Where SPH fails.** At small angles the SPH wind lifts far too little: CL {cl:.2} at {a} degrees against {data_cl:.2} \
-                 in the wind tunnel, with CD {cd:.2}. A one-layer sensor sheet in a stream of particles about one spacing apart \
-                 turns the wind's momentum into a push along the stream rather than the attached-flow suction on the upper face \
-                 that makes a plate's lift; CD/CL stands far above tan(alpha) (chart above). The thesis' claim that the SPH \
-                 wind gives a kite its aerodynamic force holds in magnitude at large angles, not in direction at flying angles: \
-                 for a kite flying at 10 to 25 degrees, the table model is the better choice.\n\n"
+                 in the wind tunnel, with CD {cd:.2}. The force does stand normal to the plate (with the sensor pressure along the \
+                 sheet's normal and a friction of the wind tunnel's edge-on drag; `kitefest bench aero --aero sph --split` splits \
+                 it), but a plate's lift at small angles is the suction on its upper face, and the SPH pressure is clamped at zero \
+                 (the stream is a free jet: suction would make it contract), so only the lower face's impact pushes, about \
+                 Newtonian. The thesis' claim that the SPH wind gives a kite its aerodynamic force holds in magnitude at large \
+                 angles, not at small ones: for a kite flying at 10 to 25 degrees, the table model is the better choice.\n\n"
             );
         }
     }
