@@ -193,7 +193,9 @@ impl Coupling {
 /// `x0`, `x1`: particle at the start and (tentatively) the end of the sub-step; `s0`, `s1`: the
 /// sensor then; `n` its normal; `patch` its patch radius. Returns the signed distances
 /// `(d0, d1)` to the sensor's plane when the particle goes from one side to the other within the
-/// patch (a crossing), else `None`.
+/// patch (a crossing), else `None`. Swept: both move linearly over the sub-step, and the patch is
+/// tested where the particle meets the plane, not at the end point, so a long oblique move that
+/// passes through the patch is caught.
 #[inline]
 pub fn crossing(x0: Vec3, x1: Vec3, s0: Vec3, s1: Vec3, n: Vec3, patch: f32) -> Option<(f32, f32)> {
     let d0 = (x0 - s0).dot(n);
@@ -201,7 +203,9 @@ pub fn crossing(x0: Vec3, x1: Vec3, s0: Vec3, s1: Vec3, n: Vec3, patch: f32) -> 
     if d0 == 0.0 || (d0 > 0.0) == (d1 > 0.0) && d1 != 0.0 {
         return None;
     }
-    let lateral = (x1 - s1) - d1 * n;
+    // d0 and d1 differ in sign (or d1 = 0), so d0 - d1 != 0.
+    let rel = (x0 - s0).lerp(x1 - s1, d0 / (d0 - d1));
+    let lateral = rel - rel.dot(n) * n;
     if lateral.length_squared() > patch * patch {
         return None;
     }

@@ -5,9 +5,10 @@
 //! 1. `retire` particles outside the region around the kites, `emit` new layers upstream (7.2);
 //! 2. choose the sub-step by a CFL condition on sound and particle speed (`substep_count`);
 //! 3. per sub-step: `sort` particles into grid cells (counting sort, arrays permuted so neighbours
-//!    are contiguous) -> `search` neighbour lists (wind and sensors) -> `density` (5.4 with the
-//!    sensor volumes, 5.14) -> `forces` (pressure 5.5, viscosity 5.6, sensor pressure and friction
-//!    5.15-5.21) -> `integrate` with the distance check against the sensor sheet (5.2).
+//!    are contiguous) -> `search` neighbour lists (wind and sensors), with the density (5.4 with
+//!    the sensor volumes, 5.14) summed in the same pass over the candidates -> `forces` (pressure
+//!    5.5, viscosity 5.6, sensor pressure and friction 5.15-5.21) over the stored lists ->
+//!    `integrate` with the swept distance check against the sensor sheet (5.2).
 //!
 //! ## Air's magnitude (why the thesis' table 7.3 is not used as it stands)
 //! Table 7.3 gives a rest density of 1000 kg/m^3 and 0.001 kg particles: a liquid. The thesis'
@@ -70,8 +71,12 @@ pub struct SphParams {
     pub sensor_friction: f32,
     /// c_s in the friction's viscous factor, m/s (thesis 5.3: 90).
     pub friction_sound_speed_m_s: f32,
-    /// Courant number: sub-step <= cfl * d / (c + v_max).
+    /// Acoustic Courant number: sub-step <= cfl * h / (c + v_approach), v_approach the largest
+    /// speed at which two neighbours approach (see `SphWind::substep_count`).
     pub cfl: f32,
+    /// Flow Courant number past the sheet: sub-step <= flow_courant * h / v_rel, v_rel the
+    /// largest speed of a wind particle relative to a sensor (see `SphWind::substep_count`).
+    pub flow_courant: f32,
     /// Upper bound on sub-steps per step (bounds the cost of a step).
     pub max_substeps: u32,
     /// Side of the emitter's square, m, around the kites' cross-section.
@@ -120,7 +125,9 @@ impl SphParams {
             artificial_viscosity: 0.1,
             sensor_friction: 1.0,
             friction_sound_speed_m_s: 90.0,
-            cfl: 0.4,
+            // Half the measured limits (docs/RESULTS.md, section 4; `SphWind::substep_count`).
+            cfl: 0.5,
+            flow_courant: 0.2,
             max_substeps: 32,
             emitter_side_m: side,
             emitter_upstream_m: 1.5,
@@ -152,8 +159,12 @@ impl SphParams {
             "SPH sound speed and exponent must be positive"
         );
         assert!(
-            self.cfl > 0.0 && self.cfl <= 1.0 && self.max_substeps >= 1,
-            "SPH CFL in (0, 1], max_substeps >= 1"
+            self.cfl > 0.0
+                && self.cfl <= 1.0
+                && self.flow_courant > 0.0
+                && self.flow_courant <= 1.0
+                && self.max_substeps >= 1,
+            "SPH cfl and flow_courant in (0, 1], max_substeps >= 1"
         );
     }
 }
@@ -179,10 +190,11 @@ pub struct StepStats {
     /// (5.20 and the momentum stopped at the sheet): minus the sum of `SensorSet::forces`, which
     /// is summed on the sensors' side (5.21), up to rounding.
     pub force_on_wind_from_sensors_n: [f64; 3],
-    /// Seconds spent in sorting and neighbour search, density, forces, integration (with the
-    /// distance check), and the whole step.
+    /// Seconds spent in the grid build and permutation (`sort`), the neighbour search with the
+    /// density summed in the same pass (`search`), forces, integration (with the distance check),
+    /// and the whole step.
+    pub sort_s: f64,
     pub search_s: f64,
-    pub density_s: f64,
     pub forces_s: f64,
     pub integrate_s: f64,
     pub total_s: f64,
@@ -205,8 +217,21 @@ struct Chunk {
     wind_impulse: [f64; 3],
     max_accel: f32,
     max_approach: f32,
+    /// Largest speed of a particle relative to a sensor it interacts with, m/s.
+    max_sensor_rel: f32,
     collisions: u64,
     crossings: u64,
+}
+
+/// What the force pass reads of a neighbour, in one 32-byte record so that a neighbour costs one
+/// cache access: position, density, velocity and p / rho^2.
+#[derive(Debug, Default, Clone, Copy)]
+#[repr(C, align(32))]
+struct Packed {
+    x: Vec3,
+    rho: f32,
+    v: Vec3,
+    pt: f32,
 }
 
 /// The SPH wind, struct of arrays.
@@ -230,6 +255,7 @@ pub struct SphWind {
     /// p / rho^2 per particle, m^5 / (kg s^2).
     pressure_terms: Vec<f32>,
     accels: Vec<Vec3>,
+    packed: Vec<Packed>,
     scratch: Vec<Vec3>,
     scratch_b: Vec<Vec3>,
     grid: NeighbourGrid,
@@ -247,6 +273,8 @@ pub struct SphWind {
     last_max_accel: f32,
     /// Largest speed at which two neighbours approached in the last sub-step, m/s.
     last_max_approach: f32,
+    /// Largest speed of a particle relative to a sensor it interacted with in the last sub-step.
+    last_max_sensor_rel: f32,
     /// Crossings over the wind's life.
     pub total_crossings: u64,
     pub last_stats: StepStats,
@@ -283,6 +311,7 @@ impl SphWind {
             densities: Vec::new(),
             pressure_terms: Vec::new(),
             accels: Vec::new(),
+            packed: Vec::new(),
             scratch: Vec::new(),
             scratch_b: Vec::new(),
             grid: NeighbourGrid::new(),
@@ -298,6 +327,7 @@ impl SphWind {
             rng: seed ^ 0x9e37_79b9_7f4a_7c15,
             last_max_accel: 0.0,
             last_max_approach: 0.0,
+            last_max_sensor_rel: 0.0,
             total_crossings: 0,
             last_stats: StepStats::default(),
         }
@@ -406,20 +436,19 @@ impl SphWind {
         }
         self.partition_active(ambient);
         stats.active = self.n_active;
-        let n_sub = self.substep_count(dt_s, sensors);
+        let ambient_speed = self.inflow.map_or(0.0, |(_, _, v)| v.length());
+        let n_sub = self.substep_count(dt_s, ambient_speed, sensors);
         let dts = dt_s / n_sub as f32;
-        let mut search_s = 0.0;
         let mut on_wind = [0.0f64; 3];
         for s in 0..n_sub {
             let t0 = s as f32 * dts;
             self.place_sensors(sensors, t0, t0 + dts);
-            let t_search = Instant::now();
-            self.sort();
-            self.search();
-            search_s += t_search.elapsed().as_secs_f64();
             let t = Instant::now();
-            self.density(sensors);
-            stats.density_s += t.elapsed().as_secs_f64();
+            self.sort();
+            stats.sort_s += t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            self.search(sensors);
+            stats.search_s += t.elapsed().as_secs_f64();
             let t = Instant::now();
             self.forces(sensors, &mut stats);
             stats.forces_s += t.elapsed().as_secs_f64();
@@ -449,6 +478,7 @@ impl SphWind {
             let used = &self.chunks[..self.n_active.div_ceil(CHUNK)];
             self.last_max_accel = used.iter().map(|c| c.max_accel).fold(0.0, f32::max);
             self.last_max_approach = used.iter().map(|c| c.max_approach).fold(0.0, f32::max);
+            self.last_max_sensor_rel = used.iter().map(|c| c.max_sensor_rel).fold(0.0, f32::max);
         }
         // The far wake moves on ballistically.
         for (x, v) in self.positions[self.n_active..]
@@ -463,48 +493,50 @@ impl SphWind {
         stats.force_on_wind_from_sensors_n = on_wind;
         stats.substeps = n_sub;
         stats.particles = self.positions.len();
-        stats.search_s = search_s;
         stats.total_s = t_start.elapsed().as_secs_f64();
         self.total_crossings += stats.crossings;
         self.last_stats = stats.clone();
         stats
     }
 
-    /// Sub-steps for this step: the CFL condition of Monaghan (1992), on the sound speed plus the
-    /// largest speed at which two neighbours approach (a Lagrangian method advects a uniform
-    /// stream exactly, so the wind speed itself does not enter), an acceleration bound, and no
-    /// move relative to a sensor longer than half the smallest sensor patch (so the distance
-    /// check, 5.2, always sees the sheet coming).
-    fn substep_count(&self, dt_s: f32, sensors: &SensorSet) -> u32 {
+    /// Sub-steps for this step: the largest sub-step that meets three bounds, each measured with
+    /// `kitefest bench sph-stability` (a stream of this preset past a held plate, docs/RESULTS.md
+    /// section 4) and taken at half or less of where the stream blew up:
+    /// - acoustic (Monaghan 1992): dt (c + v_approach) / h <= `cfl`, v_approach the largest speed
+    ///   at which two neighbours approached in the last sub-step (a Lagrangian method advects a
+    ///   uniform stream exactly, so the wind speed itself does not enter). Measured stable up to
+    ///   dt c / h = 1.07 with a slow flow; default 0.5.
+    /// - flow past the sheet: dt v_rel / h <= `flow_courant`, v_rel the largest speed of a wind
+    ///   particle relative to a sensor it interacted with in the last sub-step, and at least the
+    ///   ambient wind plus the fastest sensor (the stream that is about to arrive). A particle
+    ///   that moves too far into the sensors' kernel between two force evaluations is thrown back
+    ///   too hard: measured stable at dt v / h = 0.35 and unstable from 0.42 with c = 4 m/s; with
+    ///   c = 16 m/s stable at (dt c / h, dt v / h) = (0.56, 0.28), unstable at (0.70, 0.35).
+    ///   Default 0.2 (with cfl 0.5 the pair stays inside the measured stable point).
+    /// - force: dt <= 0.25 sqrt(d / a_max) (Monaghan 1992, d the smoothing length).
+    ///
+    /// The distance check (5.2) is a swept test over the sub-step (see `integrate`), so it needs no
+    /// bound of its own.
+    fn substep_count(&self, dt_s: f32, ambient_speed_m_s: f32, sensors: &SensorSet) -> u32 {
         if let Some(n) = self.fixed_substeps {
             return n.max(1);
         }
         let p = &self.params;
-        let v_wind = self
-            .velocities
-            .par_iter()
-            .with_min_len(4096)
-            .map(|v| v.length())
-            .reduce(|| 0.0, f32::max);
         let v_sensor = sensors
             .velocities
             .iter()
             .map(|v| v.length())
             .fold(0.0, f32::max);
-        // B = rho_0 c^2 / gamma, so the sound speed sqrt(B gamma / rho_0) is c.
-        let c = p.sound_speed_m_s;
-        let d = p.spacing_m;
-        let mut dt_max = p.cfl * d / (c + self.last_max_approach);
-        if self.last_max_accel > 0.0 {
-            dt_max = dt_max.min(0.25 * (d / self.last_max_accel).sqrt());
+        let h = self.kernels.h_m;
+        let mut dt_max = p.cfl * h / (p.sound_speed_m_s + self.last_max_approach);
+        if !sensors.is_empty() {
+            let v_rel = self.last_max_sensor_rel.max(ambient_speed_m_s + v_sensor);
+            if v_rel > 0.0 {
+                dt_max = dt_max.min(p.flow_courant * h / v_rel);
+            }
         }
-        let patch = sensors
-            .patch_radius_m
-            .iter()
-            .copied()
-            .fold(f32::INFINITY, f32::min);
-        if patch.is_finite() && v_wind + v_sensor > 0.0 {
-            dt_max = dt_max.min(0.5 * patch / (v_wind + v_sensor));
+        if self.last_max_accel > 0.0 {
+            dt_max = dt_max.min(0.25 * (p.spacing_m / self.last_max_accel).sqrt());
         }
         ((dt_s / dt_max).ceil() as u32).clamp(1, p.max_substeps)
     }
@@ -527,16 +559,26 @@ impl SphWind {
         let n = self.n_active;
         self.grid.build(&self.positions[..n], 0.5 * h);
         let order = &self.grid.sorted;
-        for arr in [&mut self.positions, &mut self.velocities] {
-            self.scratch.resize(n, Vec3::ZERO);
-            let src = &*arr;
-            self.scratch
-                .par_iter_mut()
-                .with_min_len(4096)
-                .zip(order.par_iter())
-                .for_each(|(d, &o)| *d = src[o as usize]);
-            arr[..n].copy_from_slice(&self.scratch);
-        }
+        self.packed.resize(n, Packed::default());
+        let (pos, vel) = (&self.positions, &self.velocities);
+        self.packed
+            .par_iter_mut()
+            .with_min_len(4096)
+            .zip(order.par_iter())
+            .for_each(|(d, &o)| {
+                d.x = pos[o as usize];
+                d.v = vel[o as usize];
+            });
+        let packed = &self.packed;
+        self.positions[..n]
+            .par_iter_mut()
+            .with_min_len(4096)
+            .zip(self.velocities[..n].par_iter_mut())
+            .zip(packed.par_iter())
+            .for_each(|((x, v), p)| {
+                *x = p.x;
+                *v = p.v;
+            });
         // After the permutation a range of `sorted` is a range of particles.
         for (i, s) in self.grid.sorted.iter_mut().enumerate() {
             *s = i as u32;
@@ -550,87 +592,70 @@ impl SphWind {
         self.accels.resize(n, Vec3::ZERO);
     }
 
-    /// Neighbour lists: wind particles and sensors within h of each particle.
-    fn search(&mut self) {
+    /// Neighbour lists (wind particles and sensors within h of each particle, the particle itself
+    /// included) and, from the same distances, the density with sensor volumes (5.4, 5.14) and
+    /// the pressure term p / rho^2.
+    fn search(&mut self, sensors: &SensorSet) {
         let n = self.n_active;
         let n_chunks = n.div_ceil(CHUNK);
         self.sensor_grid.build(&self.sensor_x0, self.kernels.h_m);
-        let pos = &self.positions;
-        let grid = &self.grid;
-        let sgrid = &self.sensor_grid;
-        let sx = &self.sensor_x0;
-        let h = self.kernels.h_m;
-        let h2 = self.kernels.h2;
-        self.chunks[..n_chunks]
-            .par_iter_mut()
-            .enumerate()
-            .for_each(|(ci, ch)| {
-                ch.nbr_start.clear();
-                ch.nbr.clear();
-                ch.sen_start.clear();
-                ch.sen.clear();
-                let lo = ci * CHUNK;
-                let hi = (lo + CHUNK).min(n);
-                for i in lo..hi {
-                    let xi = pos[i];
-                    ch.nbr_start.push(ch.nbr.len() as u32);
-                    let nbr = &mut ch.nbr;
-                    grid.for_each_range(xi, h, |s, e| {
-                        for (j, xj) in pos[s..e].iter().enumerate() {
-                            if (xi - *xj).length_squared() < h2 {
-                                nbr.push((s + j) as u32);
-                            }
-                        }
-                    });
-                    ch.sen_start.push(ch.sen.len() as u32);
-                    let sen = &mut ch.sen;
-                    sgrid.for_each_range(xi, h, |s, e| {
-                        for &k in &sgrid.sorted[s..e] {
-                            if (xi - sx[k as usize]).length_squared() < h2 {
-                                sen.push(k);
-                            }
-                        }
-                    });
-                }
-                ch.nbr_start.push(ch.nbr.len() as u32);
-                ch.sen_start.push(ch.sen.len() as u32);
-            });
-    }
-
-    /// Density with sensor volumes (5.4, 5.14) and the pressure term p / rho^2.
-    fn density(&mut self, sensors: &SensorSet) {
-        let n = self.n_active;
         let k = self.kernels;
         let m = self.mass_kg;
         let rho0 = self.rest_density;
         let b = rho0 * self.params.sound_speed_m_s.powi(2) / self.params.exponent;
         let gamma = self.params.exponent;
         let pos = &self.positions;
+        let grid = &self.grid;
+        let sgrid = &self.sensor_grid;
         let sx = &self.sensor_x0;
         let vol = &sensors.volumes;
-        let chunks = &self.chunks;
-        self.densities[..n]
-            .par_chunks_mut(CHUNK)
+        let h = k.h_m;
+        let h2 = k.h2;
+        self.chunks[..n_chunks]
+            .par_iter_mut()
+            .zip(self.densities[..n].par_chunks_mut(CHUNK))
             .zip(self.pressure_terms[..n].par_chunks_mut(CHUNK))
             .enumerate()
-            .for_each(|(ci, (rho, pt))| {
-                let ch = &chunks[ci];
+            .for_each(|(ci, ((ch, rho), pt))| {
+                ch.nbr_start.clear();
+                ch.sen_start.clear();
+                ch.sen.clear();
+                // `nbr` is written branch-free: every candidate is stored, and the fill `len`
+                // advances only past those within h.
+                let mut len = 0usize;
+                let lo = ci * CHUNK;
                 for li in 0..rho.len() {
-                    let i = ci * CHUNK + li;
-                    let xi = pos[i];
-                    // The particle itself counts in 5.4.
-                    let mut sum_w = k.poly6_r2(0.0);
-                    for &j in &ch.nbr[ch.nbr_start[li] as usize..ch.nbr_start[li + 1] as usize] {
-                        if j as usize != i {
-                            sum_w += k.poly6_r2((xi - pos[j as usize]).length_squared());
+                    let xi = pos[lo + li];
+                    ch.nbr_start.push(len as u32);
+                    let nbr = &mut ch.nbr;
+                    // Sum of (h^2 - r^2)^3 over the particles within h (5.4; itself included).
+                    let mut sum_w = 0.0f32;
+                    grid.for_each_range(xi, h, |s, e| {
+                        if nbr.len() < len + (e - s) {
+                            nbr.resize(len + (e - s) + 1024, 0);
                         }
-                    }
+                        for (j, xj) in (s..e).zip(&pos[s..e]) {
+                            let r2 = (xi - *xj).length_squared();
+                            nbr[len] = j as u32;
+                            len += (r2 < h2) as usize;
+                            let q = h2 - r2;
+                            let q = if q > 0.0 { q } else { 0.0 };
+                            sum_w += q * q * q;
+                        }
+                    });
+                    ch.sen_start.push(ch.sen.len() as u32);
+                    let sen = &mut ch.sen;
                     let mut sum_s = 0.0;
-                    for &s in &ch.sen[ch.sen_start[li] as usize..ch.sen_start[li + 1] as usize] {
-                        let s = s as usize;
-                        sum_s += vol[s] * k.poly6_r2((xi - sx[s]).length_squared());
-                    }
-                    let r = m * sum_w + rho0 * sum_s;
+                    sgrid.for_each_range(xi, h, |s, e| {
+                        for &kk in &sgrid.sorted[s..e] {
+                            let r2 = (xi - sx[kk as usize]).length_squared();
+                            if r2 < h2 {
+                                sen.push(kk);
+                                sum_s += vol[kk as usize] * k.poly6_r2(r2);
+                            }
+                        }
+                    });
+                    let r = m * k.poly6_alpha1 * sum_w + rho0 * sum_s;
                     let p = if gamma == 1.0 {
                         b * (r / rho0 - 1.0)
                     } else {
@@ -639,6 +664,17 @@ impl SphWind {
                     rho[li] = r;
                     pt[li] = p.max(0.0) / (r * r);
                 }
+                ch.nbr_start.push(len as u32);
+                ch.sen_start.push(ch.sen.len() as u32);
+            });
+        let (rho, pt) = (&self.densities, &self.pressure_terms);
+        self.packed
+            .par_iter_mut()
+            .with_min_len(4096)
+            .enumerate()
+            .for_each(|(i, p)| {
+                p.rho = rho[i];
+                p.pt = pt[i];
             });
     }
 
@@ -660,13 +696,11 @@ impl SphWind {
             epsilon: 0.01,
         };
         let rho0 = self.rest_density;
-        let pos = &self.positions;
-        let vel = &self.velocities;
-        let rho = &self.densities;
-        let pt = &self.pressure_terms;
+        let pk = &self.packed;
         let sx = &self.sensor_x0;
         let sv = &sensors.velocities;
         let vol = &sensors.volumes;
+        let (h, spiky_c, visc_c) = (k.h_m, k.spiky_grad_c, k.visc_lap_c);
         let n_chunks = n.div_ceil(CHUNK);
         self.accels[..n]
             .par_chunks_mut(CHUNK)
@@ -677,29 +711,36 @@ impl SphWind {
                 ch.wind_from_sensors = [0.0; 3];
                 let mut max_a = 0.0f32;
                 let mut max_app = 0.0f32;
+                let mut max_rel = 0.0f32;
                 for li in 0..acc.len() {
                     let i = ci * CHUNK + li;
-                    let (xi, vi, rhoi, pti) = (pos[i], vel[i], rho[i], pt[i]);
+                    let Packed {
+                        x: xi,
+                        rho: rhoi,
+                        v: vi,
+                        pt: pti,
+                    } = pk[i];
                     let mut a = Vec3::ZERO;
                     let mut visc = Vec3::ZERO;
+                    // Branch-free over the list: the particle itself (r = 0) adds exactly zero.
                     for &j in &ch.nbr[ch.nbr_start[li] as usize..ch.nbr_start[li + 1] as usize] {
-                        let j = j as usize;
-                        if j == i {
-                            continue;
-                        }
-                        let r = xi - pos[j];
-                        let len = r.length();
+                        let q = pk[j as usize];
+                        let r = xi - q.x;
+                        let r2 = r.length_squared();
+                        let len = r2.sqrt();
+                        let inv_len = if len > 1e-9 { 1.0 / len } else { 0.0 };
+                        let d = h - len;
+                        let d = if d > 0.0 { d } else { 0.0 };
                         // 5.5 in its symmetric form, -m_j (p_i/rho_i^2 + p_j/rho_j^2) grad W: the
                         // thesis prints (p_i^2 + p_j^2)/(rho_i rho_j) and omits the sign.
-                        let vx = (vi - vel[j]).dot(r);
-                        let pi = if vx < 0.0 {
-                            max_app = max_app.max(-vx / len.max(1e-6));
-                            -av * vx / ((rhoi + rho[j]) * (len * len + av_eps))
-                        } else {
-                            0.0
-                        };
-                        a -= k.spiky_grad_len(r, len) * (m * (pti + pt[j] + pi));
-                        visc += (vel[j] - vi) * (m / rho[j] * k.viscosity_lap_len(len));
+                        let vx = (vi - q.v).dot(r);
+                        let approach = if vx < 0.0 { vx } else { 0.0 };
+                        max_app = max_app.max(-approach * inv_len);
+                        let pi = -av * approach / ((rhoi + q.rho) * (r2 + av_eps));
+                        // grad W_spiky = -45 / (pi h^6) (h - r)^2 r / |r|.
+                        a -= r * (spiky_c * d * d * inv_len * (m * (pti + q.pt + pi)));
+                        // Viscosity-kernel Laplacian 45 / (pi h^6) (h - r).
+                        visc += (q.v - vi) * (m / q.rho * visc_c * d);
                     }
                     a += visc * (mu / rhoi);
                     let mut f_s = Vec3::ZERO;
@@ -707,6 +748,7 @@ impl SphWind {
                         let su = s as usize;
                         let r = xi - sx[su];
                         let len = r.length();
+                        max_rel = max_rel.max((vi - sv[su]).length());
                         let f = coupling.force_on_wind(
                             &k,
                             r,
@@ -729,9 +771,11 @@ impl SphWind {
                 }
                 ch.max_accel = max_a;
                 ch.max_approach = max_app;
+                ch.max_sensor_rel = max_rel;
             });
         for c in &self.chunks[..n_chunks] {
-            stats.neighbour_pairs += (c.nbr.len() - (c.nbr_start.len() - 1)) as u64;
+            stats.neighbour_pairs +=
+                (c.nbr_start[c.nbr_start.len() - 1] as usize - (c.nbr_start.len() - 1)) as u64;
             stats.sensor_pairs += c.sen.len() as u64;
         }
     }
@@ -739,6 +783,11 @@ impl SphWind {
     /// Symplectic Euler, then the distance check against the sensor sheet (5.2): a particle that
     /// would pass a sensor's plane within its patch stops on its own side, with its normal velocity
     /// relative to the sensor removed; that momentum goes to the sensor.
+    ///
+    /// The check is swept: `crossing` tests where the particle meets the plane, and the sensors
+    /// looked up around the end point are all those within the particle's move plus the largest
+    /// sensor move and patch, which holds every sensor whose patch the particle can pass through
+    /// during the sub-step, however long the move.
     fn integrate(&mut self, dts: f32, sensors: &SensorSet) {
         let n = self.n_active;
         let n_chunks = n.div_ceil(CHUNK);
@@ -748,7 +797,8 @@ impl SphWind {
         let sn = &sensors.normals;
         let sv = &sensors.velocities;
         let patch = &sensors.patch_radius_m;
-        let h = self.kernels.h_m;
+        let reach = patch.iter().copied().fold(0.0f32, f32::max)
+            + dts * sv.iter().map(|v| v.length()).fold(0.0f32, f32::max);
         let m = self.mass_kg;
         let offset = 1e-3 * self.params.spacing_m;
         let acc = &self.accels;
@@ -775,7 +825,7 @@ impl SphWind {
                         // Up to three passes: a correction against one sensor may meet another's plane.
                         for _ in 0..3 {
                             let mut hit = None;
-                            sgrid.for_each_range(x1, h, |s, e| {
+                            sgrid.for_each_range(x1, reach + (x1 - x0).length(), |s, e| {
                                 for &k in &sgrid.sorted[s..e] {
                                     let k = k as usize;
                                     if hit.is_none() {
@@ -802,7 +852,7 @@ impl SphWind {
                             ch.collisions += 1;
                         }
                         let mut crossed = false;
-                        sgrid.for_each_range(x1, h, |s, e| {
+                        sgrid.for_each_range(x1, reach + (x1 - x0).length(), |s, e| {
                             for &k in &sgrid.sorted[s..e] {
                                 let k = k as usize;
                                 crossed |=
@@ -849,15 +899,31 @@ impl SphWind {
 
     /// Retires particles outside the region around the kites (and below the ground); returns how
     /// many.
+    ///
+    /// Downstream of the last kite only the far end of the region (and the ground) retires: the
+    /// wake spreads sideways past the kite (and the region moves with the kite), and retiring it
+    /// at the region's sides kept only a fifth of the 2.4 s of stream the region holds (measured:
+    /// 6 200 particles of 30 000 in `thesis-single`). Wake particles cannot reach a kite, so
+    /// keeping them costs only what the SPH of the first `active_downstream_m` does.
     fn retire(&mut self, ambient: &AmbientWind) -> usize {
         let Some(region) = self.region(ambient) else {
             return 0;
+        };
+        let s_wake = region.s_end - self.params.region_downstream_m;
+        let (u, s_end) = (region.u, region.s_end);
+        let keep = |p: Vec3| {
+            let s = p.dot(u);
+            if s > s_wake {
+                s <= s_end && p.y >= 0.0
+            } else {
+                region.contains(p)
+            }
         };
         let before = self.positions.len();
         let mut w = 0;
         for r in 0..before {
             let p = self.positions[r];
-            if p.is_finite() && self.velocities[r].is_finite() && region.contains(p) {
+            if p.is_finite() && self.velocities[r].is_finite() && keep(p) {
                 self.positions[w] = p;
                 self.velocities[w] = self.velocities[r];
                 w += 1;
