@@ -1,7 +1,9 @@
 //! `kitefest bench sph-block`: a dense block of fluid at rest density in a closed box of
 //! one-layer Akinci wall particles, gravity on, fixed step: the SPH wind's solver on the scene
-//! other SPH codes are measured on, so its speed compares on equal terms. Prints ms per step and
-//! the share of the step spent in sorting and neighbour search.
+//! other SPH codes are measured on, so its speed compares on equal terms. Prints ms per step (wall
+//! and CPU) and the shares of the grid build and permutation (`sort`) and of the neighbour search
+//! (which sums the density in the same pass over the candidates). `--scaling` repeats the block
+//! from 5 000 to 100 000 particles and prints the cost per step and per particle.
 
 use std::time::Instant;
 
@@ -39,6 +41,10 @@ pub struct SphBlockArgs {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// Repeat the block at 5 000, 10 000, 20 000, 30 000, 50 000 and 100 000 particles
+    /// (`--steps` each) and print a table.
+    #[arg(long)]
+    pub scaling: bool,
 }
 
 /// Block dimensions (nx, ny, nz) with nx = nz = 2 ny - 1 + k holding about `n` particles.
@@ -61,21 +67,26 @@ pub fn cpu_s() -> Option<f64> {
     Some(ticks / 100.0)
 }
 
-pub fn run(a: SphBlockArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(
-        a.particles > 0 && a.steps > 0,
-        "--particles and --steps must be positive"
-    );
-    anyhow::ensure!(
-        a.radius_m > 0.0 && a.support_m > 2.0 * a.radius_m,
-        "--support-m must exceed the particle diameter"
-    );
-    anyhow::ensure!(
-        a.stiffness > 0.0 && a.exponent >= 1.0 && a.dt_s > 0.0,
-        "--stiffness > 0, --exponent >= 1, --dt-s > 0"
-    );
+/// What one block run measured.
+struct Measured {
+    particles: usize,
+    walls: usize,
+    ms_per_step: f64,
+    cpu_ms_per_step: Option<f64>,
+    sort_share: f64,
+    search_share: f64,
+    forces_share: f64,
+    integrate_share: f64,
+    neighbours_per_particle: f64,
+    interactions_per_s: f64,
+    density_over_rest: f64,
+    crossings: u64,
+    wall_s: f64,
+}
+
+fn measure(a: &SphBlockArgs, particles: usize) -> Measured {
     let d = 2.0 * a.radius_m;
-    let (nx, ny, nz) = block_dims(a.particles);
+    let (nx, ny, nz) = block_dims(particles);
     let params = SphParams {
         spacing_m: d,
         support_over_spacing: a.support_m / d,
@@ -130,57 +141,139 @@ pub fn run(a: SphBlockArgs) -> anyhow::Result<()> {
         }
     }
     let ambient = AmbientWind::new(WindParams::default());
-    let (mut total_s, mut search_s, mut pairs) = (0.0f64, 0.0f64, 0u64);
+    let (mut total_s, mut sort_s, mut search_s, mut forces_s, mut integrate_s, mut pairs) =
+        (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64, 0u64);
     let wall = Instant::now();
     let cpu0 = cpu_s();
     for s in 0..a.steps {
         let st = fluid.step(a.dt_s, &ambient, s as f32 * a.dt_s, &mut walls);
         total_s += st.total_s;
+        sort_s += st.sort_s;
         search_s += st.search_s;
+        forces_s += st.forces_s;
+        integrate_s += st.integrate_s;
         pairs += st.neighbour_pairs + st.sensor_pairs;
     }
     let wall_s = wall.elapsed().as_secs_f64();
     let cpu_ms_per_step = cpu0
         .zip(cpu_s())
         .map(|(a0, a1)| 1e3 * (a1 - a0) / a.steps as f64);
-    let ms_per_step = 1e3 * total_s / a.steps as f64;
-    let search_share = search_s / total_s;
     let rho_mean = fluid.densities().iter().map(|&r| r as f64).sum::<f64>() / fluid.len() as f64;
-    let crossings = fluid.total_crossings;
+    Measured {
+        particles: fluid.len(),
+        walls: walls.len(),
+        ms_per_step: 1e3 * total_s / a.steps as f64,
+        cpu_ms_per_step,
+        sort_share: sort_s / total_s,
+        search_share: search_s / total_s,
+        forces_share: forces_s / total_s,
+        integrate_share: integrate_s / total_s,
+        neighbours_per_particle: pairs as f64 / a.steps as f64 / fluid.len() as f64,
+        interactions_per_s: pairs as f64 / total_s,
+        density_over_rest: rho_mean / fluid.rest_density() as f64,
+        crossings: fluid.total_crossings,
+        wall_s,
+    }
+}
+
+pub fn run(a: SphBlockArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        a.particles > 0 && a.steps > 0,
+        "--particles and --steps must be positive"
+    );
+    anyhow::ensure!(
+        a.radius_m > 0.0 && a.support_m > 2.0 * a.radius_m,
+        "--support-m must exceed the particle diameter"
+    );
+    anyhow::ensure!(
+        a.stiffness > 0.0 && a.exponent >= 1.0 && a.dt_s > 0.0,
+        "--stiffness > 0, --exponent >= 1, --dt-s > 0"
+    );
     let threads = rayon::current_num_threads();
+    if a.scaling {
+        let rows: Vec<Measured> = [5_000, 10_000, 20_000, 30_000, 50_000, 100_000]
+            .iter()
+            .map(|&n| measure(&a, n))
+            .collect();
+        if a.json {
+            let v: Vec<_> = rows
+                .iter()
+                .map(|m| {
+                    json!({
+                        "particles": m.particles, "walls": m.walls, "ms_per_step": m.ms_per_step,
+                        "cpu_ms_per_step": m.cpu_ms_per_step,
+                        "cpu_us_per_particle": m.cpu_ms_per_step.map(|c| 1e3 * c / m.particles as f64),
+                        "search_share": m.search_share, "sort_share": m.sort_share,
+                    })
+                })
+                .collect();
+            println!(
+                "{}",
+                json!({ "threads": threads, "steps": a.steps, "rows": v })
+            );
+            return Ok(());
+        }
+        println!(
+            "sph-block scaling: {} steps of {} s each, {threads} threads",
+            a.steps, a.dt_s
+        );
+        println!(
+            "{:>9} {:>7} {:>11} {:>11} {:>14} {:>8} {:>8}",
+            "particles", "walls", "ms/step", "CPU ms/step", "CPU us/particle", "sort %", "search %"
+        );
+        for m in &rows {
+            let cpu = m.cpu_ms_per_step.unwrap_or(f64::NAN);
+            println!(
+                "{:>9} {:>7} {:>11.2} {:>11.2} {:>14.3} {:>8.1} {:>8.1}",
+                m.particles,
+                m.walls,
+                m.ms_per_step,
+                cpu,
+                1e3 * cpu / m.particles as f64,
+                100.0 * m.sort_share,
+                100.0 * m.search_share
+            );
+        }
+        return Ok(());
+    }
+    let m = measure(&a, a.particles);
     if a.json {
         println!(
             "{}",
             json!({
-                "particles": fluid.len(), "walls": walls.len(), "steps": a.steps, "dt_s": a.dt_s,
+                "particles": m.particles, "walls": m.walls, "steps": a.steps, "dt_s": a.dt_s,
                 "stiffness": a.stiffness, "exponent": a.exponent, "threads": threads,
-                "ms_per_step": ms_per_step, "cpu_ms_per_step": cpu_ms_per_step, "search_share": search_share,
-                "neighbours_per_particle": pairs as f64 / a.steps as f64 / fluid.len() as f64,
-                "mean_density_over_rest": rho_mean / fluid.rest_density() as f64,
-                "interactions_per_s": pairs as f64 / total_s,
-                "wall_crossings": crossings, "wall_s": wall_s,
+                "ms_per_step": m.ms_per_step, "cpu_ms_per_step": m.cpu_ms_per_step,
+                "sort_share": m.sort_share, "search_share": m.search_share,
+                "forces_share": m.forces_share, "integrate_share": m.integrate_share,
+                "neighbours_per_particle": m.neighbours_per_particle,
+                "mean_density_over_rest": m.density_over_rest,
+                "interactions_per_s": m.interactions_per_s,
+                "wall_crossings": m.crossings, "wall_s": m.wall_s,
             })
         );
     } else {
         println!(
-            "sph-block: {} particles in a box of {} wall particles, {} steps of {} s, {} threads",
-            fluid.len(),
-            walls.len(),
-            a.steps,
-            a.dt_s,
-            threads
+            "sph-block: {} particles in a box of {} wall particles, {} steps of {} s, {threads} threads",
+            m.particles, m.walls, a.steps, a.dt_s
         );
         println!(
-            "ms per step: {ms_per_step:.2} (neighbour search and sort {:.0} %)",
-            100.0 * search_share
+            "ms per step: {:.2} (grid build and permutation {:.0} %, neighbour search with the density {:.0} %, forces {:.0} %, integration {:.0} %)",
+            m.ms_per_step,
+            100.0 * m.sort_share,
+            100.0 * m.search_share,
+            100.0 * m.forces_share,
+            100.0 * m.integrate_share
         );
-        if let Some(c) = cpu_ms_per_step {
+        if let Some(c) = m.cpu_ms_per_step {
             println!("CPU ms per step (all threads): {c:.2}");
         }
         println!(
-            "neighbours per particle {:.1}, mean density / rest {:.3}, wall crossings {crossings}",
-            pairs as f64 / a.steps as f64 / fluid.len() as f64,
-            rho_mean / fluid.rest_density() as f64
+            "neighbours per particle {:.1}, {:.1} M interactions per second, mean density / rest {:.3}, wall crossings {}",
+            m.neighbours_per_particle,
+            m.interactions_per_s / 1e6,
+            m.density_over_rest,
+            m.crossings
         );
     }
     Ok(())

@@ -1,6 +1,9 @@
 //! `kitefest bench step --scene FILE [--seconds S] [--json]`: how fast a scene steps. Runs one
 //! simulated second to settle, then times every step of `--seconds` more: steps per second, ms per
-//! step (median, p99), the real-time factor at the scene's step and each stage's share of the time.
+//! step (median, p99), the real-time factor at the scene's step and each stage's share of the time;
+//! with SPH wind also the particles (all and those in SPH), sub-steps per step and neighbour
+//! interactions per second. CPU time is printed beside wall time: on a shared machine it is the
+//! figure that speaks for the code.
 
 use std::time::Instant;
 
@@ -8,6 +11,7 @@ use kitefest_server::sim::world::STAGES;
 use kitefest_server::sim::{Scene, World};
 use serde_json::json;
 
+use super::sph_block::cpu_s;
 use crate::sim_cmd::percentiles_ms;
 
 #[derive(clap::Args)]
@@ -21,6 +25,22 @@ pub struct StepArgs {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// SPH scenes: make every wind particle SPH (no ballistic far wake), to measure that cost.
+    #[arg(long)]
+    pub sph_all: bool,
+}
+
+/// SPH figures summed over the timed steps.
+#[derive(Default)]
+struct SphTally {
+    steps: u64,
+    substeps: u64,
+    max_substeps: u32,
+    particles: u64,
+    active: u64,
+    pairs: u64,
+    sph_s: f64,
+    crossings: u64,
 }
 
 pub fn run(a: StepArgs) -> anyhow::Result<()> {
@@ -28,7 +48,10 @@ pub fn run(a: StepArgs) -> anyhow::Result<()> {
         a.seconds.is_finite() && a.seconds > 0.0,
         "--seconds must be positive"
     );
-    let scene = Scene::from_file(&a.scene)?;
+    let mut scene = Scene::from_file(&a.scene)?;
+    if a.sph_all {
+        scene.sph.active_downstream_m = f32::INFINITY;
+    }
     let mut world = World::from_scene(&scene);
     let dt = world.dt() as f64;
     for _ in 0..(1.0 / dt).round() as u64 {
@@ -39,11 +62,23 @@ pub fn run(a: StepArgs) -> anyhow::Result<()> {
     let mut step_ns = Vec::with_capacity(steps as usize);
     // per-stage medians too: on a shared machine the means carry the other processes' preemptions
     let mut per_stage: Vec<Vec<u64>> = vec![Vec::with_capacity(steps as usize); STAGES.len()];
+    let mut sph = SphTally::default();
     let wall = Instant::now();
+    let cpu0 = cpu_s();
     for _ in 0..steps {
         let t0 = Instant::now();
         world.step(&[]);
         step_ns.push(t0.elapsed().as_nanos() as u64);
+        if let Some(st) = world.sph_stats() {
+            sph.steps += 1;
+            sph.substeps += st.substeps as u64;
+            sph.max_substeps = sph.max_substeps.max(st.substeps);
+            sph.particles += st.particles as u64;
+            sph.active += st.active as u64;
+            sph.pairs += st.neighbour_pairs + st.sensor_pairs;
+            sph.sph_s += st.total_s;
+            sph.crossings += st.crossings;
+        }
         for (v, t) in per_stage.iter_mut().zip(&world.stage_timings().last_ns) {
             v.push(*t);
         }
@@ -53,6 +88,9 @@ pub fn run(a: StepArgs) -> anyhow::Result<()> {
         .map(|v| percentiles_ms(v).0 * 1e3)
         .collect();
     let wall_s = wall.elapsed().as_secs_f64();
+    let cpu_ms_per_step = cpu0
+        .zip(cpu_s())
+        .map(|(c0, c1)| 1e3 * (c1 - c0) / steps as f64);
     let after = world.stage_timings();
     let stage_ns: Vec<u64> = after
         .total_ns
@@ -66,6 +104,16 @@ pub fn run(a: StepArgs) -> anyhow::Result<()> {
     let rtf = steps_per_s * dt;
     let threads = rayon::current_num_threads();
     let line_nodes: Vec<usize> = world.line_views().iter().map(|l| l.points.len()).collect();
+    let ns = sph.steps.max(1) as f64;
+    let sph_json = (sph.steps > 0).then(|| {
+        json!({
+            "particles_mean": sph.particles as f64 / ns, "active_mean": sph.active as f64 / ns,
+            "substeps_mean": sph.substeps as f64 / ns, "substeps_max": sph.max_substeps,
+            "interactions_per_s": sph.pairs as f64 / sph.sph_s.max(1e-9),
+            "interactions_per_step": sph.pairs as f64 / ns,
+            "sph_ms_per_step": 1e3 * sph.sph_s / ns, "crossings": sph.crossings,
+        })
+    });
     if a.json {
         let shares: serde_json::Map<String, serde_json::Value> = STAGES
             .iter()
@@ -79,6 +127,7 @@ pub fn run(a: StepArgs) -> anyhow::Result<()> {
                 "line_nodes": line_nodes, "rayon_threads": threads,
                 "steps_per_s": steps_per_s, "real_time_factor": rtf,
                 "ms_per_step_median": median_ms, "ms_per_step_p99": p99_ms, "stage_share": shares,
+                "cpu_ms_per_step": cpu_ms_per_step, "sph": sph_json,
                 "stage_median_us": STAGES.iter().zip(&stage_median_us).map(|(n, m)| (n.to_string(), json!(m))).collect::<serde_json::Map<_, _>>(),
             })
         );
@@ -95,6 +144,21 @@ pub fn run(a: StepArgs) -> anyhow::Result<()> {
     println!(
         "{steps} steps in {wall_s:.3} s: {steps_per_s:.0} steps/s, {rtf:.3} x real time; ms per step median {median_ms:.4}, p99 {p99_ms:.4}"
     );
+    if let Some(c) = cpu_ms_per_step {
+        println!("CPU ms per step (all threads): {c:.3}");
+    }
+    if sph.steps > 0 {
+        println!(
+            "SPH wind: {:.0} particles ({:.0} in SPH) on average, sub-steps per step mean {:.2}, max {}; {:.1} M neighbour interactions per second ({:.0} per step); sheet crossings {}",
+            sph.particles as f64 / ns,
+            sph.active as f64 / ns,
+            sph.substeps as f64 / ns,
+            sph.max_substeps,
+            sph.pairs as f64 / sph.sph_s.max(1e-9) / 1e6,
+            sph.pairs as f64 / ns,
+            sph.crossings
+        );
+    }
     println!(
         "  {:<14} {:>7} {:>12} {:>14}",
         "stage", "share", "mean us", "median us"

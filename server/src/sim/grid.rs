@@ -19,6 +19,9 @@ use rayon::prelude::*;
 /// stray point far away cannot make the grid eat memory.
 const MAX_CELLS: usize = 1 << 22;
 
+/// Distinct row extents a [`Stencil`] may have (a radius of 4 cells has 10).
+const MAX_HALVES: usize = 16;
+
 /// A uniform grid over the bounding box of a point set.
 #[derive(Debug, Default, Clone)]
 pub struct NeighbourGrid {
@@ -175,6 +178,108 @@ impl NeighbourGrid {
                 if e > s {
                     f(s, e);
                 }
+            }
+        }
+    }
+}
+
+/// The rows of cells that a sphere of a fixed radius, centred anywhere in a cell, can reach: for
+/// each row offset (dy, dz) from the centre's cell, half the x-extent of the sphere there, in cells.
+/// The gap between a point's cell row and row dy is at least max(|dy| - 1, 0) cells, so a row is
+/// reachable only if gap_y^2 + gap_z^2 < R^2, and within it the sphere spans at most
+/// sqrt(R^2 - gap_y^2 - gap_z^2) cells either side of the centre along x. A query with a stencil
+/// visits a few more candidates than [`NeighbourGrid::for_each_range`] (whose rows are trimmed to
+/// the exact point), in the same order, but computes no square root per row.
+#[derive(Debug, Clone, Default)]
+pub struct Stencil {
+    /// (dy, dz, index into `halves`).
+    rows: Vec<(i32, i32, usize)>,
+    /// The distinct half extents, in cells (a query floors each once, not once per row).
+    halves: Vec<f32>,
+    /// Cells beyond the grid from which the stencil can still reach it.
+    reach: f32,
+}
+
+impl Stencil {
+    /// The stencil of `radius` for cells of edge `cell_m`.
+    pub fn new(radius: f32, cell_m: f32) -> Self {
+        assert!(
+            radius > 0.0 && cell_m > 0.0,
+            "stencil radius and cell edge must be positive"
+        );
+        let r = radius / cell_m;
+        let k = r.ceil() as i32;
+        let gap = |d: i32| (d.abs() - 1).max(0) as f32;
+        let mut rows = Vec::new();
+        let mut halves: Vec<f32> = Vec::new();
+        for dz in -k..=k {
+            for dy in -k..=k {
+                let rem = r * r - gap(dy).powi(2) - gap(dz).powi(2);
+                if rem > 0.0 {
+                    // A hair wider than the exact extent: rounding must never drop a neighbour.
+                    let half = rem.sqrt() * (1.0 + 1e-5);
+                    let idx = halves.iter().position(|&x| x == half).unwrap_or_else(|| {
+                        halves.push(half);
+                        halves.len() - 1
+                    });
+                    rows.push((dy, dz, idx));
+                }
+            }
+        }
+        assert!(
+            halves.len() <= MAX_HALVES,
+            "stencil radius {radius} m too large for cells of {cell_m} m"
+        );
+        Self {
+            rows,
+            halves,
+            reach: (k + 1) as f32,
+        }
+    }
+}
+
+impl NeighbourGrid {
+    /// Calls `f(start, end)` for each range `sorted[start..end]` of points in the cells that
+    /// `stencil` reaches around `p` (which may lie outside the grid), rows in z then y order, so
+    /// candidates come in increasing `sorted` position within a row. Candidates still need a
+    /// distance test.
+    #[inline]
+    pub fn for_each_range_stencil(
+        &self,
+        p: Vec3,
+        stencil: &Stencil,
+        mut f: impl FnMut(usize, usize),
+    ) {
+        if self.sorted.is_empty() {
+            return;
+        }
+        let [nx, ny, nz] = self.dims;
+        let (nx, ny, nz) = (nx as i32, ny as i32, nz as i32);
+        let q = (p - self.origin) * (1.0 / self.cell_m);
+        let (r, n) = (stencil.reach, Vec3::new(nx as f32, ny as f32, nz as f32));
+        // Also keeps the cell coordinates below far from the i32 range.
+        if !(q.cmpge(Vec3::splat(-r)).all() && q.cmple(n + Vec3::splat(r)).all()) {
+            return;
+        }
+        let (cy, cz) = (floor_i(q.y), floor_i(q.z));
+        let mut spans = [(0i32, 0i32); MAX_HALVES];
+        for (s, &half) in spans.iter_mut().zip(&stencil.halves) {
+            *s = (floor_i(q.x - half).max(0), floor_i(q.x + half).min(nx - 1));
+        }
+        for &(dy, dz, hi) in &stencil.rows {
+            let (y, z) = (cy + dy, cz + dz);
+            if y < 0 || y >= ny || z < 0 || z >= nz {
+                continue;
+            }
+            let (x0, x1) = spans[hi];
+            if x0 > x1 {
+                continue;
+            }
+            let row = (nx * (y + ny * z)) as usize;
+            let s = self.cell_start[row + x0 as usize] as usize;
+            let e = self.cell_start[row + x1 as usize + 1] as usize;
+            if e > s {
+                f(s, e);
             }
         }
     }

@@ -36,7 +36,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use super::akinci::{crossing, Coupling, SensorSet};
-use super::grid::NeighbourGrid;
+use super::grid::{NeighbourGrid, Stencil};
 use super::kernels::Kernels;
 use super::wind::AmbientWind;
 
@@ -259,6 +259,9 @@ pub struct SphWind {
     scratch: Vec<Vec3>,
     scratch_b: Vec<Vec3>,
     grid: NeighbourGrid,
+    /// Cell edge of `grid` and the stencil of the kernel support for it.
+    stencil: Option<(f32, Stencil)>,
+    sensor_stencil: Option<(f32, Stencil)>,
     sensor_grid: NeighbourGrid,
     sensor_x0: Vec<Vec3>,
     sensor_x1: Vec<Vec3>,
@@ -315,6 +318,8 @@ impl SphWind {
             scratch: Vec::new(),
             scratch_b: Vec::new(),
             grid: NeighbourGrid::new(),
+            stencil: None,
+            sensor_stencil: None,
             sensor_grid: NeighbourGrid::new(),
             sensor_x0: Vec::new(),
             sensor_x1: Vec::new(),
@@ -609,8 +614,19 @@ impl SphWind {
         let sgrid = &self.sensor_grid;
         let sx = &self.sensor_x0;
         let vol = &sensors.volumes;
-        let h = k.h_m;
         let h2 = k.h2;
+        if self.stencil.as_ref().is_none_or(|(c, _)| *c != grid.cell_m) {
+            self.stencil = Some((grid.cell_m, Stencil::new(k.h_m, grid.cell_m)));
+        }
+        let stencil = &self.stencil.as_ref().expect("stencil just built").1;
+        if self
+            .sensor_stencil
+            .as_ref()
+            .is_none_or(|(c, _)| *c != sgrid.cell_m)
+        {
+            self.sensor_stencil = Some((sgrid.cell_m, Stencil::new(k.h_m, sgrid.cell_m)));
+        }
+        let sensor_stencil = &self.sensor_stencil.as_ref().expect("stencil just built").1;
         self.chunks[..n_chunks]
             .par_iter_mut()
             .zip(self.densities[..n].par_chunks_mut(CHUNK))
@@ -630,7 +646,7 @@ impl SphWind {
                     let nbr = &mut ch.nbr;
                     // Sum of (h^2 - r^2)^3 over the particles within h (5.4; itself included).
                     let mut sum_w = 0.0f32;
-                    grid.for_each_range(xi, h, |s, e| {
+                    grid.for_each_range_stencil(xi, stencil, |s, e| {
                         if nbr.len() < len + (e - s) {
                             nbr.resize(len + (e - s) + 1024, 0);
                         }
@@ -646,7 +662,7 @@ impl SphWind {
                     ch.sen_start.push(ch.sen.len() as u32);
                     let sen = &mut ch.sen;
                     let mut sum_s = 0.0;
-                    sgrid.for_each_range(xi, h, |s, e| {
+                    sgrid.for_each_range_stencil(xi, sensor_stencil, |s, e| {
                         for &kk in &sgrid.sorted[s..e] {
                             let r2 = (xi - sx[kk as usize]).length_squared();
                             if r2 < h2 {
