@@ -1,5 +1,5 @@
-//! `kitefest bench step --scene FILE [--seconds S] [--json]`: how fast a scene steps. Runs one
-//! simulated second to settle, then times every step of `--seconds` more: steps per second, ms per
+//! `kitefest bench step --scene FILE [--seconds S] [--warmup S] [--json]`: how fast a scene steps.
+//! Runs `--warmup` simulated seconds to settle, then times every step of `--seconds` more: steps per second, ms per
 //! step (median, p99), the real-time factor at the scene's step and each stage's share of the time;
 //! with SPH wind also the particles (all and those in SPH), sub-steps per step and neighbour
 //! interactions per second. CPU time is printed beside wall time: on a shared machine it is the
@@ -19,9 +19,13 @@ pub struct StepArgs {
     /// Scene file (TOML).
     #[arg(long)]
     pub scene: std::path::PathBuf,
-    /// Simulated seconds to time (after one second of warm-up).
+    /// Simulated seconds to time (after the warm-up).
     #[arg(long, default_value_t = 20.0)]
     pub seconds: f64,
+    /// Simulated seconds of warm-up before timing (an SPH stream takes about 3.2 s to fill its
+    /// region at 8 m/s).
+    #[arg(long, default_value_t = 1.0)]
+    pub warmup: f64,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -48,13 +52,17 @@ pub fn run(a: StepArgs) -> anyhow::Result<()> {
         a.seconds.is_finite() && a.seconds > 0.0,
         "--seconds must be positive"
     );
+    anyhow::ensure!(
+        a.warmup.is_finite() && a.warmup >= 0.0,
+        "--warmup must be zero or positive"
+    );
     let mut scene = Scene::from_file(&a.scene)?;
     if a.sph_all {
         scene.sph.active_downstream_m = f32::INFINITY;
     }
     let mut world = World::from_scene(&scene);
     let dt = world.dt() as f64;
-    for _ in 0..(1.0 / dt).round() as u64 {
+    for _ in 0..(a.warmup / dt).round() as u64 {
         world.step(&[]);
     }
     let before = world.stage_timings().clone();

@@ -132,7 +132,9 @@ impl SphParams {
             emitter_side_m: side,
             emitter_upstream_m: 1.5,
             inflow_buffer_m: 2.0 * d,
-            region_downstream_m: 18.0,
+            // Long enough for the 2.4 s of stream that 30 000 particles are at 200 a step (7.2);
+            // at `max_particles` the furthest wake makes room (`retire`).
+            region_downstream_m: 24.0,
             active_downstream_m: 3.0,
             region_margin_m: 1.0,
             jitter: 0.02,
@@ -432,7 +434,7 @@ impl SphWind {
         self.sensor_acc.resize(sensors.len(), [0.0; 3]);
         self.inflow = None;
         if self.open {
-            stats.retired = self.retire(ambient);
+            stats.retired = self.retire(dt_s, ambient, time_s);
             stats.emitted = self.emit(dt_s, ambient, time_s);
             if let Some(r) = self.region(ambient) {
                 let v = ambient.velocity_at(r.emitter_centre(), time_s);
@@ -884,22 +886,24 @@ impl SphWind {
     }
 
     /// Stable partition: SPH particles (upstream of the far wake) first, the far wake after.
+    /// The SPH particles are those inside the region's box and upstream of `active_downstream_m`
+    /// behind the last kite; the rest (downstream, or thrown sideways out of the box behind the
+    /// kites) are the ballistic far wake.
     fn partition_active(&mut self, ambient: &AmbientWind) {
         let n = self.positions.len();
-        let limit = match self.region(ambient) {
-            Some(r) if self.open => Some((r.u, r.s_active)),
-            _ => None,
-        };
-        let Some((u, s_active)) = limit else {
-            self.n_active = n;
-            return;
+        let region = match self.region(ambient) {
+            Some(r) if self.open => r,
+            _ => {
+                self.n_active = n;
+                return;
+            }
         };
         self.scratch.clear();
         self.scratch_b.clear();
         let mut w = 0;
         for r in 0..n {
             let (x, v) = (self.positions[r], self.velocities[r]);
-            if x.dot(u) <= s_active {
+            if x.dot(region.u) <= region.s_active && region.contains(x) {
                 self.positions[w] = x;
                 self.velocities[w] = v;
                 w += 1;
@@ -916,12 +920,16 @@ impl SphWind {
     /// Retires particles outside the region around the kites (and below the ground); returns how
     /// many.
     ///
-    /// Downstream of the last kite only the far end of the region (and the ground) retires: the
-    /// wake spreads sideways past the kite (and the region moves with the kite), and retiring it
-    /// at the region's sides kept only a fifth of the 2.4 s of stream the region holds (measured:
-    /// 6 200 particles of 30 000 in `thesis-single`). Wake particles cannot reach a kite, so
-    /// keeping them costs only what the SPH of the first `active_downstream_m` does.
-    fn retire(&mut self, ambient: &AmbientWind) -> usize {
+    /// Behind the last kite only the far end of the region (and the ground) retires: the wake
+    /// spreads sideways past the kite, and retiring it at the region's sides kept only a fifth of
+    /// the 2.4 s of stream the region holds (measured: 6 200 particles of 30 000 in
+    /// `thesis-single`). What leaves the box behind the kites is ballistic far wake
+    /// (`partition_active`), so it costs no SPH and does not stretch the grid (measured: keeping
+    /// such particles in SPH made the grid 600 000 cells for 7 000 particles).
+    ///
+    /// At `max_particles` the wake furthest downstream makes room for this step's layers, so the
+    /// inflow never misses a layer while there is wake to drop.
+    fn retire(&mut self, dt_s: f32, ambient: &AmbientWind, time_s: f32) -> usize {
         let Some(region) = self.region(ambient) else {
             return 0;
         };
@@ -929,11 +937,7 @@ impl SphWind {
         let (u, s_end) = (region.u, region.s_end);
         let keep = |p: Vec3| {
             let s = p.dot(u);
-            if s > s_wake {
-                s <= s_end && p.y >= 0.0
-            } else {
-                region.contains(p)
-            }
+            region.contains(p) || (s > s_wake && s <= s_end && p.y >= 0.0)
         };
         let before = self.positions.len();
         let mut w = 0;
@@ -947,7 +951,41 @@ impl SphWind {
         }
         self.positions.truncate(w);
         self.velocities.truncate(w);
-        before - w
+        // This step's layers (as `emit` will lay them).
+        let d = self.params.spacing_m;
+        let speed = ambient
+            .velocity_at(region.emitter_centre(), time_s)
+            .dot(u)
+            .max(0.0);
+        let layers = ((self.emit_accum_m + speed * dt_s) / d).floor() as usize;
+        let (na, nb) = layer_dims(&region, d);
+        let over = (w + layers * na * nb).saturating_sub(self.params.max_particles);
+        if over > 0 {
+            let mut wake: Vec<(f32, usize)> = (0..w)
+                .map(|i| (self.positions[i].dot(u), i))
+                .filter(|&(s, _)| s > s_wake)
+                .collect();
+            let drop = over.min(wake.len());
+            if drop > 0 {
+                let k = wake.len() - drop;
+                wake.select_nth_unstable_by(k, |a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                let mut gone = vec![false; w];
+                for &(_, i) in &wake[k..] {
+                    gone[i] = true;
+                }
+                let mut kept = 0;
+                for r in 0..w {
+                    if !gone[r] {
+                        self.positions[kept] = self.positions[r];
+                        self.velocities[kept] = self.velocities[r];
+                        kept += 1;
+                    }
+                }
+                self.positions.truncate(kept);
+                self.velocities.truncate(kept);
+            }
+        }
+        before - self.positions.len()
     }
 
     /// Emits whole lattice layers at the emitter plane as the ambient wind carries the previous
@@ -985,8 +1023,7 @@ impl SphWind {
 
     fn emit_layer(&mut self, region: &Region, s: f32, ambient: &AmbientWind, time_s: f32) {
         let d = self.params.spacing_m;
-        let na = ((region.a1 - region.a0) / d).round().max(1.0) as usize;
-        let nb = ((region.b1 - region.b0) / d).round().max(1.0) as usize;
+        let (na, nb) = layer_dims(region, d);
         if self.positions.len() + na * nb > self.params.max_particles {
             return;
         }
@@ -1054,6 +1091,13 @@ impl SphWind {
             spacing: p.spacing_m,
         })
     }
+}
+
+/// Lattice nodes of one emitter layer across and up the emitter's square.
+fn layer_dims(region: &Region, d: f32) -> (usize, usize) {
+    let na = ((region.a1 - region.a0) / d).round().max(1.0) as usize;
+    let nb = ((region.b1 - region.b0) / d).round().max(1.0) as usize;
+    (na, nb)
 }
 
 /// The emitter's frame and the box around the kites in which particles live.
