@@ -296,3 +296,81 @@ fn floor_i(x: f32) -> i32 {
         i
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Points of a jittered cloud plus a far outlier (which coarsens nothing but stretches the box).
+    fn cloud(n: usize, seed: u64) -> Vec<Vec3> {
+        let mut s = seed;
+        let mut u = || {
+            s = s
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            (s >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let mut p: Vec<Vec3> = (0..n)
+            .map(|_| Vec3::new(u() * 1.3, u() * 0.7, u() * 0.9))
+            .collect();
+        p.push(Vec3::new(3.0, -1.0, 0.5));
+        p
+    }
+
+    /// Ids within `radius` of `q` found through the stencil, and by brute force.
+    fn both(g: &NeighbourGrid, pts: &[Vec3], st: &Stencil, q: Vec3, radius: f32) -> [Vec<u32>; 2] {
+        let mut found = Vec::new();
+        g.for_each_range_stencil(q, st, |s, e| {
+            for &id in &g.sorted[s..e] {
+                if (pts[id as usize] - q).length_squared() < radius * radius {
+                    found.push(id);
+                }
+            }
+        });
+        found.sort_unstable();
+        let brute = (0..pts.len() as u32)
+            .filter(|&i| (pts[i as usize] - q).length_squared() < radius * radius)
+            .collect();
+        [found, brute]
+    }
+
+    #[test]
+    fn stencil_finds_every_point_within_its_radius() {
+        let pts = cloud(3000, 7);
+        let mut g = NeighbourGrid::new();
+        for (cell, radius) in [(0.05f32, 0.1f32), (0.1, 0.1), (0.04, 0.13), (0.1, 0.35)] {
+            g.build(&pts, cell);
+            let st = Stencil::new(radius, g.cell_m);
+            let mut total = 0;
+            // Queries at the points themselves and beyond the box on every side.
+            let extra = [
+                Vec3::new(-0.08, 0.3, 0.4),
+                Vec3::new(1.35, 0.72, 0.95),
+                Vec3::new(0.6, -0.05, 0.2),
+                Vec3::new(40.0, 0.3, 0.3),
+            ];
+            for q in pts.iter().copied().chain(extra) {
+                let [found, brute] = both(&g, &pts, &st, q, radius);
+                assert_eq!(found, brute, "cell {cell}, radius {radius}, query {q}");
+                total += found.len();
+            }
+            assert!(total > pts.len(), "the cloud must have neighbours to find");
+        }
+    }
+
+    #[test]
+    fn for_each_range_finds_every_point_within_its_radius() {
+        let pts = cloud(2000, 11);
+        let mut g = NeighbourGrid::new();
+        g.build(&pts, 0.06);
+        for q in pts.iter().copied().chain([Vec3::new(-0.2, 0.1, 0.1)]) {
+            let mut found = Vec::new();
+            g.for_each_range(q, 0.12, |s, e| found.extend_from_slice(&g.sorted[s..e]));
+            for (i, p) in pts.iter().enumerate() {
+                if (*p - q).length_squared() < 0.12 * 0.12 {
+                    assert!(found.contains(&(i as u32)), "missed point {i} near {q}");
+                }
+            }
+        }
+    }
+}
