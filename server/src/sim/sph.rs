@@ -888,7 +888,8 @@ impl SphWind {
     /// Stable partition: SPH particles (upstream of the far wake) first, the far wake after.
     /// The SPH particles are those inside the region's box and upstream of `active_downstream_m`
     /// behind the last kite; the rest (downstream, or thrown sideways out of the box behind the
-    /// kites) are the ballistic far wake.
+    /// kites) are the ballistic far wake. With `active_downstream_m` infinite every particle is
+    /// SPH.
     fn partition_active(&mut self, ambient: &AmbientWind) {
         let n = self.positions.len();
         let region = match self.region(ambient) {
@@ -903,7 +904,12 @@ impl SphWind {
         let mut w = 0;
         for r in 0..n {
             let (x, v) = (self.positions[r], self.velocities[r]);
-            if x.dot(region.u) <= region.s_active && region.contains(x) {
+            let sph = if region.s_active.is_finite() {
+                x.dot(region.u) <= region.s_active && region.contains(x)
+            } else {
+                true
+            };
+            if sph {
                 self.positions[w] = x;
                 self.velocities[w] = v;
                 w += 1;
