@@ -37,8 +37,6 @@ pub struct NeighbourGrid {
     pub cell_start: Vec<u32>,
     /// Input ids in cell order.
     pub sorted: Vec<u32>,
-    /// Scratch: next write slot of each cell during the scatter.
-    next: Vec<u32>,
 }
 
 impl NeighbourGrid {
@@ -108,22 +106,23 @@ impl NeighbourGrid {
                 *c = (x + nx * (y + ny * z)) as u32;
             });
 
-        // Counting sort: histogram, exclusive prefix sum, stable scatter.
+        // Counting sort: histogram, inclusive prefix sum (the end of each cell), then a scatter in
+        // reverse id order that moves each cell's end down to its start: stable (increasing id
+        // within a cell) with no cursor array to copy.
         self.cell_start.clear();
         self.cell_start.resize(ncells + 1, 0);
         for &c in &self.cell_of {
-            self.cell_start[c as usize + 1] += 1;
+            self.cell_start[c as usize] += 1;
         }
-        for c in 0..ncells {
-            self.cell_start[c + 1] += self.cell_start[c];
+        for c in 1..ncells {
+            self.cell_start[c] += self.cell_start[c - 1];
         }
+        self.cell_start[ncells] = positions.len() as u32;
         self.sorted.resize(positions.len(), 0);
-        self.next.clear();
-        self.next.extend_from_slice(&self.cell_start[..ncells]);
-        for (id, &c) in self.cell_of.iter().enumerate() {
-            let slot = &mut self.next[c as usize];
+        for (id, &c) in self.cell_of.iter().enumerate().rev() {
+            let slot = &mut self.cell_start[c as usize];
+            *slot -= 1;
             self.sorted[*slot as usize] = id as u32;
-            *slot += 1;
         }
     }
 
