@@ -258,9 +258,11 @@ pub const ON_SHEET_M: f32 = 1e-5;
 /// sensor then; `n0`, `n1` its normal then; `patch` its patch radius. With each sensor's plane
 /// turned with the sheet, the sensors of one flat face agree on which side a particle is (with
 /// the step's normal at both ends, neighbouring sensors of a turning kite disagreed by up to 1e-4
-/// m, and a particle sliding along the sheet was pushed to and fro between them: measured). Returns the signed distances
-/// `(d0, d1)` to the sensor's plane when the particle goes from one side to the other within the
-/// patch (a crossing), else `None`.
+/// m, and a particle sliding along the sheet was pushed to and fro between them: measured).
+/// Returns the signed distances `(d0, d1)` to the sensor's plane when the particle goes from one side to the other within the
+/// patch (a crossing), else `None`. Swept: both move linearly over the sub-step, and the patch is
+/// tested where the particle meets the plane, not at the end point, so a long oblique move that
+/// passes through the patch is caught.
 ///
 /// A particle that starts within [`ON_SHEET_M`] of the plane is on the sheet and may leave it to
 /// either side: its side is below the rounding of sensor positions, so sensors of one flat sheet
@@ -281,7 +283,11 @@ pub fn crossing(
     if d0.abs() <= ON_SHEET_M || (d0 > 0.0) == (d1 > 0.0) && d1 != 0.0 {
         return None;
     }
-    let lateral = (x1 - s1) - d1 * n1;
+    // d0 and d1 differ in sign (or d1 = 0), so d0 - d1 != 0.
+    let f = d0 / (d0 - d1);
+    let rel = (x0 - s0).lerp(x1 - s1, f);
+    let n = n0.lerp(n1, f).normalize();
+    let lateral = rel - rel.dot(n) * n;
     if lateral.length_squared() > patch * patch {
         return None;
     }

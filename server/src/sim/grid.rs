@@ -19,6 +19,9 @@ use rayon::prelude::*;
 /// stray point far away cannot make the grid eat memory.
 const MAX_CELLS: usize = 1 << 22;
 
+/// Distinct row extents a [`Stencil`] may have (a radius of 4 cells has 10).
+const MAX_HALVES: usize = 16;
+
 /// A uniform grid over the bounding box of a point set.
 #[derive(Debug, Default, Clone)]
 pub struct NeighbourGrid {
@@ -34,8 +37,6 @@ pub struct NeighbourGrid {
     pub cell_start: Vec<u32>,
     /// Input ids in cell order.
     pub sorted: Vec<u32>,
-    /// Scratch: next write slot of each cell during the scatter.
-    next: Vec<u32>,
 }
 
 impl NeighbourGrid {
@@ -105,22 +106,23 @@ impl NeighbourGrid {
                 *c = (x + nx * (y + ny * z)) as u32;
             });
 
-        // Counting sort: histogram, exclusive prefix sum, stable scatter.
+        // Counting sort: histogram, inclusive prefix sum (the end of each cell), then a scatter in
+        // reverse id order that moves each cell's end down to its start: stable (increasing id
+        // within a cell) with no cursor array to copy.
         self.cell_start.clear();
         self.cell_start.resize(ncells + 1, 0);
         for &c in &self.cell_of {
-            self.cell_start[c as usize + 1] += 1;
+            self.cell_start[c as usize] += 1;
         }
-        for c in 0..ncells {
-            self.cell_start[c + 1] += self.cell_start[c];
+        for c in 1..ncells {
+            self.cell_start[c] += self.cell_start[c - 1];
         }
+        self.cell_start[ncells] = positions.len() as u32;
         self.sorted.resize(positions.len(), 0);
-        self.next.clear();
-        self.next.extend_from_slice(&self.cell_start[..ncells]);
-        for (id, &c) in self.cell_of.iter().enumerate() {
-            let slot = &mut self.next[c as usize];
+        for (id, &c) in self.cell_of.iter().enumerate().rev() {
+            let slot = &mut self.cell_start[c as usize];
+            *slot -= 1;
             self.sorted[*slot as usize] = id as u32;
-            *slot += 1;
         }
     }
 
@@ -180,6 +182,108 @@ impl NeighbourGrid {
     }
 }
 
+/// The rows of cells that a sphere of a fixed radius, centred anywhere in a cell, can reach: for
+/// each row offset (dy, dz) from the centre's cell, half the x-extent of the sphere there, in cells.
+/// The gap between a point's cell row and row dy is at least max(|dy| - 1, 0) cells, so a row is
+/// reachable only if gap_y^2 + gap_z^2 < R^2, and within it the sphere spans at most
+/// sqrt(R^2 - gap_y^2 - gap_z^2) cells either side of the centre along x. A query with a stencil
+/// visits a few more candidates than [`NeighbourGrid::for_each_range`] (whose rows are trimmed to
+/// the exact point), in the same order, but computes no square root per row.
+#[derive(Debug, Clone, Default)]
+pub struct Stencil {
+    /// (dy, dz, index into `halves`).
+    rows: Vec<(i32, i32, usize)>,
+    /// The distinct half extents, in cells (a query floors each once, not once per row).
+    halves: Vec<f32>,
+    /// Cells beyond the grid from which the stencil can still reach it.
+    reach: f32,
+}
+
+impl Stencil {
+    /// The stencil of `radius` for cells of edge `cell_m`.
+    pub fn new(radius: f32, cell_m: f32) -> Self {
+        assert!(
+            radius > 0.0 && cell_m > 0.0,
+            "stencil radius and cell edge must be positive"
+        );
+        let r = radius / cell_m;
+        let k = r.ceil() as i32;
+        let gap = |d: i32| (d.abs() - 1).max(0) as f32;
+        let mut rows = Vec::new();
+        let mut halves: Vec<f32> = Vec::new();
+        for dz in -k..=k {
+            for dy in -k..=k {
+                let rem = r * r - gap(dy).powi(2) - gap(dz).powi(2);
+                if rem > 0.0 {
+                    // A hair wider than the exact extent: rounding must never drop a neighbour.
+                    let half = rem.sqrt() * (1.0 + 1e-5);
+                    let idx = halves.iter().position(|&x| x == half).unwrap_or_else(|| {
+                        halves.push(half);
+                        halves.len() - 1
+                    });
+                    rows.push((dy, dz, idx));
+                }
+            }
+        }
+        assert!(
+            halves.len() <= MAX_HALVES,
+            "stencil radius {radius} m too large for cells of {cell_m} m"
+        );
+        Self {
+            rows,
+            halves,
+            reach: (k + 1) as f32,
+        }
+    }
+}
+
+impl NeighbourGrid {
+    /// Calls `f(start, end)` for each range `sorted[start..end]` of points in the cells that
+    /// `stencil` reaches around `p` (which may lie outside the grid), rows in z then y order, so
+    /// candidates come in increasing `sorted` position within a row. Candidates still need a
+    /// distance test.
+    #[inline]
+    pub fn for_each_range_stencil(
+        &self,
+        p: Vec3,
+        stencil: &Stencil,
+        mut f: impl FnMut(usize, usize),
+    ) {
+        if self.sorted.is_empty() {
+            return;
+        }
+        let [nx, ny, nz] = self.dims;
+        let (nx, ny, nz) = (nx as i32, ny as i32, nz as i32);
+        let q = (p - self.origin) * (1.0 / self.cell_m);
+        let (r, n) = (stencil.reach, Vec3::new(nx as f32, ny as f32, nz as f32));
+        // Also keeps the cell coordinates below far from the i32 range.
+        if !(q.cmpge(Vec3::splat(-r)).all() && q.cmple(n + Vec3::splat(r)).all()) {
+            return;
+        }
+        let (cy, cz) = (floor_i(q.y), floor_i(q.z));
+        let mut spans = [(0i32, 0i32); MAX_HALVES];
+        for (s, &half) in spans.iter_mut().zip(&stencil.halves) {
+            *s = (floor_i(q.x - half).max(0), floor_i(q.x + half).min(nx - 1));
+        }
+        for &(dy, dz, hi) in &stencil.rows {
+            let (y, z) = (cy + dy, cz + dz);
+            if y < 0 || y >= ny || z < 0 || z >= nz {
+                continue;
+            }
+            let (x0, x1) = spans[hi];
+            if x0 > x1 {
+                continue;
+            }
+            let row = (nx * (y + ny * z)) as usize;
+            let s = self.cell_start[row + x0 as usize] as usize;
+            let e = self.cell_start[row + x1 as usize + 1] as usize;
+            if e > s {
+                f(s, e);
+            }
+        }
+    }
+}
+
 /// floor as an integer without a call into libm (x86-64 without SSE4.1 has no floor instruction);
 /// saturates far outside the i32 range, which only widens a query's clamped span.
 #[inline(always)]
@@ -189,5 +293,83 @@ fn floor_i(x: f32) -> i32 {
         i - 1
     } else {
         i
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Points of a jittered cloud plus a far outlier (which coarsens nothing but stretches the box).
+    fn cloud(n: usize, seed: u64) -> Vec<Vec3> {
+        let mut s = seed;
+        let mut u = || {
+            s = s
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            (s >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let mut p: Vec<Vec3> = (0..n)
+            .map(|_| Vec3::new(u() * 1.3, u() * 0.7, u() * 0.9))
+            .collect();
+        p.push(Vec3::new(3.0, -1.0, 0.5));
+        p
+    }
+
+    /// Ids within `radius` of `q` found through the stencil, and by brute force.
+    fn both(g: &NeighbourGrid, pts: &[Vec3], st: &Stencil, q: Vec3, radius: f32) -> [Vec<u32>; 2] {
+        let mut found = Vec::new();
+        g.for_each_range_stencil(q, st, |s, e| {
+            for &id in &g.sorted[s..e] {
+                if (pts[id as usize] - q).length_squared() < radius * radius {
+                    found.push(id);
+                }
+            }
+        });
+        found.sort_unstable();
+        let brute = (0..pts.len() as u32)
+            .filter(|&i| (pts[i as usize] - q).length_squared() < radius * radius)
+            .collect();
+        [found, brute]
+    }
+
+    #[test]
+    fn stencil_finds_every_point_within_its_radius() {
+        let pts = cloud(3000, 7);
+        let mut g = NeighbourGrid::new();
+        for (cell, radius) in [(0.05f32, 0.1f32), (0.1, 0.1), (0.04, 0.13), (0.1, 0.35)] {
+            g.build(&pts, cell);
+            let st = Stencil::new(radius, g.cell_m);
+            let mut total = 0;
+            // Queries at the points themselves and beyond the box on every side.
+            let extra = [
+                Vec3::new(-0.08, 0.3, 0.4),
+                Vec3::new(1.35, 0.72, 0.95),
+                Vec3::new(0.6, -0.05, 0.2),
+                Vec3::new(40.0, 0.3, 0.3),
+            ];
+            for q in pts.iter().copied().chain(extra) {
+                let [found, brute] = both(&g, &pts, &st, q, radius);
+                assert_eq!(found, brute, "cell {cell}, radius {radius}, query {q}");
+                total += found.len();
+            }
+            assert!(total > pts.len(), "the cloud must have neighbours to find");
+        }
+    }
+
+    #[test]
+    fn for_each_range_finds_every_point_within_its_radius() {
+        let pts = cloud(2000, 11);
+        let mut g = NeighbourGrid::new();
+        g.build(&pts, 0.06);
+        for q in pts.iter().copied().chain([Vec3::new(-0.2, 0.1, 0.1)]) {
+            let mut found = Vec::new();
+            g.for_each_range(q, 0.12, |s, e| found.extend_from_slice(&g.sorted[s..e]));
+            for (i, p) in pts.iter().enumerate() {
+                if (*p - q).length_squared() < 0.12 * 0.12 {
+                    assert!(found.contains(&(i as u32)), "missed point {i} near {q}");
+                }
+            }
+        }
     }
 }
