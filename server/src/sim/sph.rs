@@ -2,8 +2,11 @@
 //! one layer of sensor particles ([`super::akinci`]).
 //!
 //! [`SphWind::step`] advances the wind by one world step:
-//! 1. `retire` particles outside the region around the kites, `emit` new layers upstream (7.2);
-//! 2. choose the sub-step by a CFL condition on sound and particle speed (`substep_count`);
+//! 1. `retire` particles outside the region around the kites, `emit` new layers upstream (7.2),
+//!    `partition_active` into SPH particles (the box around the kites, up to
+//!    `active_downstream_m` behind them) and the ballistic far wake;
+//! 2. choose the sub-step by measured stability bounds: acoustic and flow Courant numbers and a
+//!    force bound (`substep_count`);
 //! 3. per sub-step: `sort` particles into grid cells (counting sort, arrays permuted so neighbours
 //!    are contiguous) -> `search` neighbour lists (wind and sensors), with the density (5.4 with
 //!    the sensor volumes, 5.14) summed in the same pass over the candidates -> `forces` (pressure
@@ -91,12 +94,13 @@ pub struct SphParams {
     pub inflow_buffer_m: f32,
     /// Particles are retired beyond this distance downstream of the last kite, m.
     pub region_downstream_m: f32,
-    /// Particles further than this downstream of the last kite form the *far wake*: they move on
-    /// at their velocity without SPH. Nothing there can act on a kite (it is downstream, and the
-    /// wake is retired anyway); the stream is still drawn to its full length. Infinity makes every
-    /// particle SPH.
+    /// Particles further than this downstream of the last kite, or outside the region's box
+    /// behind it, form the *far wake*: they move on at their velocity without SPH. Nothing there
+    /// can act on a kite (it is downstream); the stream is still drawn to its full length.
+    /// Infinity makes every particle SPH.
     pub active_downstream_m: f32,
-    /// Particles are retired this far outside the emitter's cross-section, m.
+    /// SPH particles are kept this far outside the emitter's cross-section, m; upstream of the
+    /// last kite particles beyond it are retired, behind it they join the far wake.
     pub region_margin_m: f32,
     /// Emitter jitter, share of the spacing (seeded).
     pub jitter: f32,
