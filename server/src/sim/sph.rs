@@ -2,12 +2,16 @@
 //! one layer of sensor particles ([`super::akinci`]).
 //!
 //! [`SphWind::step`] advances the wind by one world step:
-//! 1. `retire` particles outside the region around the kites, `emit` new layers upstream (7.2);
-//! 2. choose the sub-step by a CFL condition on sound and particle speed (`substep_count`);
+//! 1. `retire` particles outside the region around the kites, `emit` new layers upstream (7.2),
+//!    `partition_active` into SPH particles (the box around the kites, up to
+//!    `active_downstream_m` behind them) and the ballistic far wake;
+//! 2. choose the sub-step by measured stability bounds: acoustic and flow Courant numbers and a
+//!    force bound (`substep_count`);
 //! 3. per sub-step: `sort` particles into grid cells (counting sort, arrays permuted so neighbours
-//!    are contiguous) -> `search` neighbour lists (wind and sensors) -> `density` (5.4 with the
-//!    sensor volumes, 5.14) -> `forces` (pressure 5.5, viscosity 5.6, sensor pressure and friction
-//!    5.15-5.21) -> `integrate` with the distance check against the sensor sheet (5.2).
+//!    are contiguous) -> `search` neighbour lists (wind and sensors), with the density (5.4 with
+//!    the sensor volumes, 5.14) summed in the same pass over the candidates -> `forces` (pressure
+//!    5.5, viscosity 5.6, sensor pressure and friction 5.15-5.21) over the stored lists ->
+//!    `integrate` with the swept distance check against the sensor sheet (5.2).
 //!
 //! ## Air's magnitude (why the thesis' table 7.3 is not used as it stands)
 //! Table 7.3 gives a rest density of 1000 kg/m^3 and 0.001 kg particles: a liquid. The thesis'
@@ -35,7 +39,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use super::akinci::{crossing, Coupling, SensorSet};
-use super::grid::NeighbourGrid;
+use super::grid::{NeighbourGrid, Stencil};
 use super::kernels::Kernels;
 use super::wind::AmbientWind;
 
@@ -66,12 +70,20 @@ pub struct SphParams {
     /// spread by 2 m/s within a second); a bulk viscosity that acts only between approaching
     /// particles damps them without making the wind as viscous as honey.
     pub artificial_viscosity: f32,
-    /// sigma, wind-kite friction coefficient (table 7.4: 1.0).
+    /// sigma, wind-kite friction coefficient of 5.17/5.18 (table 7.4: 1.0; see `thesis()` for
+    /// the default).
     pub sensor_friction: f32,
+    /// Whether the sensor pressure (5.15) pushes along the sheet's normal (true) or, as the
+    /// thesis writes it, along the line from sensor to particle (false). See `thesis()`.
+    pub sensor_pressure_along_normal: bool,
     /// c_s in the friction's viscous factor, m/s (thesis 5.3: 90).
     pub friction_sound_speed_m_s: f32,
-    /// Courant number: sub-step <= cfl * d / (c + v_max).
+    /// Acoustic Courant number: sub-step <= cfl * h / (c + v_approach), v_approach the largest
+    /// speed at which two neighbours approach (see `SphWind::substep_count`).
     pub cfl: f32,
+    /// Flow Courant number past the sheet: sub-step <= flow_courant * h / v_rel, v_rel the
+    /// largest speed of a wind particle relative to a sensor (see `SphWind::substep_count`).
+    pub flow_courant: f32,
     /// Upper bound on sub-steps per step (bounds the cost of a step).
     pub max_substeps: u32,
     /// Side of the emitter's square, m, around the kites' cross-section.
@@ -86,12 +98,13 @@ pub struct SphParams {
     pub inflow_buffer_m: f32,
     /// Particles are retired beyond this distance downstream of the last kite, m.
     pub region_downstream_m: f32,
-    /// Particles further than this downstream of the last kite form the *far wake*: they move on
-    /// at their velocity without SPH. Nothing there can act on a kite (it is downstream, and the
-    /// wake is retired anyway); the stream is still drawn to its full length. Infinity makes every
-    /// particle SPH.
+    /// Particles further than this downstream of the last kite, or outside the region's box
+    /// behind it, form the *far wake*: they move on at their velocity without SPH. Nothing there
+    /// can act on a kite (it is downstream); the stream is still drawn to its full length.
+    /// Infinity makes every particle SPH.
     pub active_downstream_m: f32,
-    /// Particles are retired this far outside the emitter's cross-section, m.
+    /// SPH particles are kept this far outside the emitter's cross-section, m; upstream of the
+    /// last kite particles beyond it are retired, behind it they join the far wake.
     pub region_margin_m: f32,
     /// Emitter jitter, share of the spacing (seeded).
     pub jitter: f32,
@@ -118,14 +131,26 @@ impl SphParams {
             exponent: 1.0,
             viscosity: 0.01,
             artificial_viscosity: 0.1,
-            sensor_friction: 1.0,
+            // Table 7.4's sigma = 1.0 is physically wrong here: at the 12 cm spacing the friction
+            // stops a layer a kernel radius thick (a real boundary layer is millimetres thick), and
+            // it made 62 % of a plate's force at 90 deg and an edge-on plate's CD 0.25 (measured,
+            // `kitefest bench aero --aero sph --alpha 0 --split --sensor-friction 1`). 0.0025
+            // gives the edge-on plate the wind tunnel's CD ~0.015.
+            sensor_friction: 0.0025,
+            // Pressure on a thin sheet acts along its normal; along sensor-particle lines (the
+            // thesis' 5.15) the sheet's edges push in its plane: 0.17 q A tangential at 10 deg.
+            sensor_pressure_along_normal: true,
             friction_sound_speed_m_s: 90.0,
-            cfl: 0.4,
+            // Half the measured limits (docs/RESULTS.md, section 4; `SphWind::substep_count`).
+            cfl: 0.5,
+            flow_courant: 0.2,
             max_substeps: 32,
             emitter_side_m: side,
             emitter_upstream_m: 1.5,
             inflow_buffer_m: 2.0 * d,
-            region_downstream_m: 18.0,
+            // Long enough for the 2.4 s of stream that 30 000 particles are at 200 a step (7.2);
+            // at `max_particles` the furthest wake makes room (`retire`).
+            region_downstream_m: 24.0,
             active_downstream_m: 3.0,
             region_margin_m: 1.0,
             jitter: 0.02,
@@ -152,8 +177,12 @@ impl SphParams {
             "SPH sound speed and exponent must be positive"
         );
         assert!(
-            self.cfl > 0.0 && self.cfl <= 1.0 && self.max_substeps >= 1,
-            "SPH CFL in (0, 1], max_substeps >= 1"
+            self.cfl > 0.0
+                && self.cfl <= 1.0
+                && self.flow_courant > 0.0
+                && self.flow_courant <= 1.0
+                && self.max_substeps >= 1,
+            "SPH cfl and flow_courant in (0, 1], max_substeps >= 1"
         );
     }
 }
@@ -179,10 +208,11 @@ pub struct StepStats {
     /// (5.20 and the momentum stopped at the sheet): minus the sum of `SensorSet::forces`, which
     /// is summed on the sensors' side (5.21), up to rounding.
     pub force_on_wind_from_sensors_n: [f64; 3],
-    /// Seconds spent in sorting and neighbour search, density, forces, integration (with the
-    /// distance check), and the whole step.
+    /// Seconds spent in the grid build and permutation (`sort`), the neighbour search with the
+    /// density summed in the same pass (`search`), forces, integration (with the distance check),
+    /// and the whole step.
+    pub sort_s: f64,
     pub search_s: f64,
-    pub density_s: f64,
     pub forces_s: f64,
     pub integrate_s: f64,
     pub total_s: f64,
@@ -205,8 +235,21 @@ struct Chunk {
     wind_impulse: [f64; 3],
     max_accel: f32,
     max_approach: f32,
+    /// Largest speed of a particle relative to a sensor it interacts with, m/s.
+    max_sensor_rel: f32,
     collisions: u64,
     crossings: u64,
+}
+
+/// What the force pass reads of a neighbour, in one 32-byte record so that a neighbour costs one
+/// cache access: position, density, velocity and p / rho^2.
+#[derive(Debug, Default, Clone, Copy)]
+#[repr(C, align(32))]
+struct Packed {
+    x: Vec3,
+    rho: f32,
+    v: Vec3,
+    pt: f32,
 }
 
 /// The SPH wind, struct of arrays.
@@ -230,12 +273,19 @@ pub struct SphWind {
     /// p / rho^2 per particle, m^5 / (kg s^2).
     pressure_terms: Vec<f32>,
     accels: Vec<Vec3>,
+    packed: Vec<Packed>,
     scratch: Vec<Vec3>,
     scratch_b: Vec<Vec3>,
     grid: NeighbourGrid,
+    /// Cell edge of `grid` and the stencil of the kernel support for it.
+    stencil: Option<(f32, Stencil)>,
+    sensor_stencil: Option<(f32, Stencil)>,
     sensor_grid: NeighbourGrid,
     sensor_x0: Vec<Vec3>,
     sensor_x1: Vec<Vec3>,
+    /// Sensor normals at the start and end of the sub-step (the sheet turns with the kite).
+    sensor_n0: Vec<Vec3>,
+    sensor_n1: Vec<Vec3>,
     sensor_acc: Vec<[f64; 3]>,
     chunks: Vec<Chunk>,
     focus: Vec<Vec3>,
@@ -247,6 +297,8 @@ pub struct SphWind {
     last_max_accel: f32,
     /// Largest speed at which two neighbours approached in the last sub-step, m/s.
     last_max_approach: f32,
+    /// Largest speed of a particle relative to a sensor it interacted with in the last sub-step.
+    last_max_sensor_rel: f32,
     /// Crossings over the wind's life.
     pub total_crossings: u64,
     pub last_stats: StepStats,
@@ -283,12 +335,17 @@ impl SphWind {
             densities: Vec::new(),
             pressure_terms: Vec::new(),
             accels: Vec::new(),
+            packed: Vec::new(),
             scratch: Vec::new(),
             scratch_b: Vec::new(),
             grid: NeighbourGrid::new(),
+            stencil: None,
+            sensor_stencil: None,
             sensor_grid: NeighbourGrid::new(),
             sensor_x0: Vec::new(),
             sensor_x1: Vec::new(),
+            sensor_n0: Vec::new(),
+            sensor_n1: Vec::new(),
             sensor_acc: Vec::new(),
             chunks: Vec::new(),
             focus: Vec::new(),
@@ -298,6 +355,7 @@ impl SphWind {
             rng: seed ^ 0x9e37_79b9_7f4a_7c15,
             last_max_accel: 0.0,
             last_max_approach: 0.0,
+            last_max_sensor_rel: 0.0,
             total_crossings: 0,
             last_stats: StepStats::default(),
         }
@@ -397,7 +455,7 @@ impl SphWind {
         self.sensor_acc.resize(sensors.len(), [0.0; 3]);
         self.inflow = None;
         if self.open {
-            stats.retired = self.retire(ambient);
+            stats.retired = self.retire(dt_s, ambient, time_s);
             stats.emitted = self.emit(dt_s, ambient, time_s);
             if let Some(r) = self.region(ambient) {
                 let v = ambient.velocity_at(r.emitter_centre(), time_s);
@@ -406,20 +464,19 @@ impl SphWind {
         }
         self.partition_active(ambient);
         stats.active = self.n_active;
-        let n_sub = self.substep_count(dt_s, sensors);
+        let ambient_speed = self.inflow.map_or(0.0, |(_, _, v)| v.length());
+        let n_sub = self.substep_count(dt_s, ambient_speed, sensors);
         let dts = dt_s / n_sub as f32;
-        let mut search_s = 0.0;
         let mut on_wind = [0.0f64; 3];
         for s in 0..n_sub {
             let t0 = s as f32 * dts;
             self.place_sensors(sensors, t0, t0 + dts);
-            let t_search = Instant::now();
-            self.sort();
-            self.search();
-            search_s += t_search.elapsed().as_secs_f64();
             let t = Instant::now();
-            self.density(sensors);
-            stats.density_s += t.elapsed().as_secs_f64();
+            self.sort();
+            stats.sort_s += t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            self.search(sensors);
+            stats.search_s += t.elapsed().as_secs_f64();
             let t = Instant::now();
             self.forces(sensors, &mut stats);
             stats.forces_s += t.elapsed().as_secs_f64();
@@ -449,6 +506,7 @@ impl SphWind {
             let used = &self.chunks[..self.n_active.div_ceil(CHUNK)];
             self.last_max_accel = used.iter().map(|c| c.max_accel).fold(0.0, f32::max);
             self.last_max_approach = used.iter().map(|c| c.max_approach).fold(0.0, f32::max);
+            self.last_max_sensor_rel = used.iter().map(|c| c.max_sensor_rel).fold(0.0, f32::max);
         }
         // The far wake moves on ballistically.
         for (x, v) in self.positions[self.n_active..]
@@ -463,48 +521,50 @@ impl SphWind {
         stats.force_on_wind_from_sensors_n = on_wind;
         stats.substeps = n_sub;
         stats.particles = self.positions.len();
-        stats.search_s = search_s;
         stats.total_s = t_start.elapsed().as_secs_f64();
         self.total_crossings += stats.crossings;
         self.last_stats = stats.clone();
         stats
     }
 
-    /// Sub-steps for this step: the CFL condition of Monaghan (1992), on the sound speed plus the
-    /// largest speed at which two neighbours approach (a Lagrangian method advects a uniform
-    /// stream exactly, so the wind speed itself does not enter), an acceleration bound, and no
-    /// move relative to a sensor longer than half the smallest sensor patch (so the distance
-    /// check, 5.2, always sees the sheet coming).
-    fn substep_count(&self, dt_s: f32, sensors: &SensorSet) -> u32 {
+    /// Sub-steps for this step: the largest sub-step that meets three bounds, each measured with
+    /// `kitefest bench sph-stability` (a stream of this preset past a held plate, docs/RESULTS.md
+    /// section 4) and taken at half or less of where the stream blew up:
+    /// - acoustic (Monaghan 1992): dt (c + v_approach) / h <= `cfl`, v_approach the largest speed
+    ///   at which two neighbours approached in the last sub-step (a Lagrangian method advects a
+    ///   uniform stream exactly, so the wind speed itself does not enter). Measured stable up to
+    ///   dt c / h = 1.07 with a slow flow; default 0.5.
+    /// - flow past the sheet: dt v_rel / h <= `flow_courant`, v_rel the largest speed of a wind
+    ///   particle relative to a sensor it interacted with in the last sub-step, and at least the
+    ///   ambient wind plus the fastest sensor (the stream that is about to arrive). A particle
+    ///   that moves too far into the sensors' kernel between two force evaluations is thrown back
+    ///   too hard: measured stable at dt v / h = 0.35 and unstable from 0.42 with c = 4 m/s; with
+    ///   c = 16 m/s stable at (dt c / h, dt v / h) = (0.56, 0.28), unstable at (0.70, 0.35).
+    ///   Default 0.2 (with cfl 0.5 the pair stays inside the measured stable point).
+    /// - force: dt <= 0.25 sqrt(d / a_max) (Monaghan 1992, d the smoothing length).
+    ///
+    /// The distance check (5.2) is a swept test over the sub-step (see `integrate`), so it needs no
+    /// bound of its own.
+    fn substep_count(&self, dt_s: f32, ambient_speed_m_s: f32, sensors: &SensorSet) -> u32 {
         if let Some(n) = self.fixed_substeps {
             return n.max(1);
         }
         let p = &self.params;
-        let v_wind = self
-            .velocities
-            .par_iter()
-            .with_min_len(4096)
-            .map(|v| v.length())
-            .reduce(|| 0.0, f32::max);
         let v_sensor = sensors
             .velocities
             .iter()
             .map(|v| v.length())
             .fold(0.0, f32::max);
-        // B = rho_0 c^2 / gamma, so the sound speed sqrt(B gamma / rho_0) is c.
-        let c = p.sound_speed_m_s;
-        let d = p.spacing_m;
-        let mut dt_max = p.cfl * d / (c + self.last_max_approach);
-        if self.last_max_accel > 0.0 {
-            dt_max = dt_max.min(0.25 * (d / self.last_max_accel).sqrt());
+        let h = self.kernels.h_m;
+        let mut dt_max = p.cfl * h / (p.sound_speed_m_s + self.last_max_approach);
+        if !sensors.is_empty() {
+            let v_rel = self.last_max_sensor_rel.max(ambient_speed_m_s + v_sensor);
+            if v_rel > 0.0 {
+                dt_max = dt_max.min(p.flow_courant * h / v_rel);
+            }
         }
-        let patch = sensors
-            .patch_radius_m
-            .iter()
-            .copied()
-            .fold(f32::INFINITY, f32::min);
-        if patch.is_finite() && v_wind + v_sensor > 0.0 {
-            dt_max = dt_max.min(0.5 * patch / (v_wind + v_sensor));
+        if self.last_max_accel > 0.0 {
+            dt_max = dt_max.min(0.25 * (p.spacing_m / self.last_max_accel).sqrt());
         }
         ((dt_s / dt_max).ceil() as u32).clamp(1, p.max_substeps)
     }
@@ -517,6 +577,12 @@ impl SphWind {
             self.sensor_x0.push(*x + *v * t0);
             self.sensor_x1.push(*x + *v * t1);
         }
+        self.sensor_n0.clear();
+        self.sensor_n1.clear();
+        for k in 0..sensors.len() {
+            self.sensor_n0.push(sensors.normal_at(k, t0));
+            self.sensor_n1.push(sensors.normal_at(k, t1));
+        }
     }
 
     /// Counting sort into cells and permutation of the particle arrays into cell order.
@@ -527,16 +593,26 @@ impl SphWind {
         let n = self.n_active;
         self.grid.build(&self.positions[..n], 0.5 * h);
         let order = &self.grid.sorted;
-        for arr in [&mut self.positions, &mut self.velocities] {
-            self.scratch.resize(n, Vec3::ZERO);
-            let src = &*arr;
-            self.scratch
-                .par_iter_mut()
-                .with_min_len(4096)
-                .zip(order.par_iter())
-                .for_each(|(d, &o)| *d = src[o as usize]);
-            arr[..n].copy_from_slice(&self.scratch);
-        }
+        self.packed.resize(n, Packed::default());
+        let (pos, vel) = (&self.positions, &self.velocities);
+        self.packed
+            .par_iter_mut()
+            .with_min_len(4096)
+            .zip(order.par_iter())
+            .for_each(|(d, &o)| {
+                d.x = pos[o as usize];
+                d.v = vel[o as usize];
+            });
+        let packed = &self.packed;
+        self.positions[..n]
+            .par_iter_mut()
+            .with_min_len(4096)
+            .zip(self.velocities[..n].par_iter_mut())
+            .zip(packed.par_iter())
+            .for_each(|((x, v), p)| {
+                *x = p.x;
+                *v = p.v;
+            });
         // After the permutation a range of `sorted` is a range of particles.
         for (i, s) in self.grid.sorted.iter_mut().enumerate() {
             *s = i as u32;
@@ -550,87 +626,81 @@ impl SphWind {
         self.accels.resize(n, Vec3::ZERO);
     }
 
-    /// Neighbour lists: wind particles and sensors within h of each particle.
-    fn search(&mut self) {
+    /// Neighbour lists (wind particles and sensors within h of each particle, the particle itself
+    /// included) and, from the same distances, the density with sensor volumes (5.4, 5.14) and
+    /// the pressure term p / rho^2.
+    fn search(&mut self, sensors: &SensorSet) {
         let n = self.n_active;
         let n_chunks = n.div_ceil(CHUNK);
         self.sensor_grid.build(&self.sensor_x0, self.kernels.h_m);
-        let pos = &self.positions;
-        let grid = &self.grid;
-        let sgrid = &self.sensor_grid;
-        let sx = &self.sensor_x0;
-        let h = self.kernels.h_m;
-        let h2 = self.kernels.h2;
-        self.chunks[..n_chunks]
-            .par_iter_mut()
-            .enumerate()
-            .for_each(|(ci, ch)| {
-                ch.nbr_start.clear();
-                ch.nbr.clear();
-                ch.sen_start.clear();
-                ch.sen.clear();
-                let lo = ci * CHUNK;
-                let hi = (lo + CHUNK).min(n);
-                for i in lo..hi {
-                    let xi = pos[i];
-                    ch.nbr_start.push(ch.nbr.len() as u32);
-                    let nbr = &mut ch.nbr;
-                    grid.for_each_range(xi, h, |s, e| {
-                        for (j, xj) in pos[s..e].iter().enumerate() {
-                            if (xi - *xj).length_squared() < h2 {
-                                nbr.push((s + j) as u32);
-                            }
-                        }
-                    });
-                    ch.sen_start.push(ch.sen.len() as u32);
-                    let sen = &mut ch.sen;
-                    sgrid.for_each_range(xi, h, |s, e| {
-                        for &k in &sgrid.sorted[s..e] {
-                            if (xi - sx[k as usize]).length_squared() < h2 {
-                                sen.push(k);
-                            }
-                        }
-                    });
-                }
-                ch.nbr_start.push(ch.nbr.len() as u32);
-                ch.sen_start.push(ch.sen.len() as u32);
-            });
-    }
-
-    /// Density with sensor volumes (5.4, 5.14) and the pressure term p / rho^2.
-    fn density(&mut self, sensors: &SensorSet) {
-        let n = self.n_active;
         let k = self.kernels;
         let m = self.mass_kg;
         let rho0 = self.rest_density;
         let b = rho0 * self.params.sound_speed_m_s.powi(2) / self.params.exponent;
         let gamma = self.params.exponent;
         let pos = &self.positions;
+        let grid = &self.grid;
+        let sgrid = &self.sensor_grid;
         let sx = &self.sensor_x0;
         let vol = &sensors.volumes;
-        let chunks = &self.chunks;
-        self.densities[..n]
-            .par_chunks_mut(CHUNK)
+        let h2 = k.h2;
+        if self.stencil.as_ref().is_none_or(|(c, _)| *c != grid.cell_m) {
+            self.stencil = Some((grid.cell_m, Stencil::new(k.h_m, grid.cell_m)));
+        }
+        let stencil = &self.stencil.as_ref().expect("stencil just built").1;
+        if self
+            .sensor_stencil
+            .as_ref()
+            .is_none_or(|(c, _)| *c != sgrid.cell_m)
+        {
+            self.sensor_stencil = Some((sgrid.cell_m, Stencil::new(k.h_m, sgrid.cell_m)));
+        }
+        let sensor_stencil = &self.sensor_stencil.as_ref().expect("stencil just built").1;
+        self.chunks[..n_chunks]
+            .par_iter_mut()
+            .zip(self.densities[..n].par_chunks_mut(CHUNK))
             .zip(self.pressure_terms[..n].par_chunks_mut(CHUNK))
             .enumerate()
-            .for_each(|(ci, (rho, pt))| {
-                let ch = &chunks[ci];
+            .for_each(|(ci, ((ch, rho), pt))| {
+                ch.nbr_start.clear();
+                ch.sen_start.clear();
+                ch.sen.clear();
+                // `nbr` is written branch-free: every candidate is stored, and the fill `len`
+                // advances only past those within h.
+                let mut len = 0usize;
+                let lo = ci * CHUNK;
                 for li in 0..rho.len() {
-                    let i = ci * CHUNK + li;
-                    let xi = pos[i];
-                    // The particle itself counts in 5.4.
-                    let mut sum_w = k.poly6_r2(0.0);
-                    for &j in &ch.nbr[ch.nbr_start[li] as usize..ch.nbr_start[li + 1] as usize] {
-                        if j as usize != i {
-                            sum_w += k.poly6_r2((xi - pos[j as usize]).length_squared());
+                    let xi = pos[lo + li];
+                    ch.nbr_start.push(len as u32);
+                    let nbr = &mut ch.nbr;
+                    // Sum of (h^2 - r^2)^3 over the particles within h (5.4; itself included).
+                    let mut sum_w = 0.0f32;
+                    grid.for_each_range_stencil(xi, stencil, |s, e| {
+                        if nbr.len() < len + (e - s) {
+                            nbr.resize(len + (e - s) + 1024, 0);
                         }
-                    }
+                        for (j, xj) in (s..e).zip(&pos[s..e]) {
+                            let r2 = (xi - *xj).length_squared();
+                            nbr[len] = j as u32;
+                            len += (r2 < h2) as usize;
+                            let q = h2 - r2;
+                            let q = if q > 0.0 { q } else { 0.0 };
+                            sum_w += q * q * q;
+                        }
+                    });
+                    ch.sen_start.push(ch.sen.len() as u32);
+                    let sen = &mut ch.sen;
                     let mut sum_s = 0.0;
-                    for &s in &ch.sen[ch.sen_start[li] as usize..ch.sen_start[li + 1] as usize] {
-                        let s = s as usize;
-                        sum_s += vol[s] * k.poly6_r2((xi - sx[s]).length_squared());
-                    }
-                    let r = m * sum_w + rho0 * sum_s;
+                    sgrid.for_each_range_stencil(xi, sensor_stencil, |s, e| {
+                        for &kk in &sgrid.sorted[s..e] {
+                            let r2 = (xi - sx[kk as usize]).length_squared();
+                            if r2 < h2 {
+                                sen.push(kk);
+                                sum_s += vol[kk as usize] * k.poly6_r2(r2);
+                            }
+                        }
+                    });
+                    let r = m * k.poly6_alpha1 * sum_w + rho0 * sum_s;
                     let p = if gamma == 1.0 {
                         b * (r / rho0 - 1.0)
                     } else {
@@ -639,6 +709,17 @@ impl SphWind {
                     rho[li] = r;
                     pt[li] = p.max(0.0) / (r * r);
                 }
+                ch.nbr_start.push(len as u32);
+                ch.sen_start.push(ch.sen.len() as u32);
+            });
+        let (rho, pt) = (&self.densities, &self.pressure_terms);
+        self.packed
+            .par_iter_mut()
+            .with_min_len(4096)
+            .enumerate()
+            .for_each(|(i, p)| {
+                p.rho = rho[i];
+                p.pt = pt[i];
             });
     }
 
@@ -653,20 +734,14 @@ impl SphWind {
         // Monaghan's Pi_ij = -nu (v_ij . x_ij) / (|x_ij|^2 + eps h^2), nu = 2 alpha h c / (rho_i + rho_j).
         let av = 2.0 * self.params.artificial_viscosity * k.h_m * self.params.sound_speed_m_s;
         let av_eps = 0.01 * k.h2;
-        let coupling = Coupling {
-            rest_density: self.rest_density,
-            friction_sigma: self.params.sensor_friction,
-            friction_sound_speed_m_s: self.params.friction_sound_speed_m_s,
-            epsilon: 0.01,
-        };
+        let coupling = Coupling::new(&self.params, self.rest_density);
         let rho0 = self.rest_density;
-        let pos = &self.positions;
-        let vel = &self.velocities;
-        let rho = &self.densities;
-        let pt = &self.pressure_terms;
+        let pk = &self.packed;
         let sx = &self.sensor_x0;
         let sv = &sensors.velocities;
+        let sn = &sensors.normals;
         let vol = &sensors.volumes;
+        let (h, spiky_c, visc_c) = (k.h_m, k.spiky_grad_c, k.visc_lap_c);
         let n_chunks = n.div_ceil(CHUNK);
         self.accels[..n]
             .par_chunks_mut(CHUNK)
@@ -677,29 +752,36 @@ impl SphWind {
                 ch.wind_from_sensors = [0.0; 3];
                 let mut max_a = 0.0f32;
                 let mut max_app = 0.0f32;
+                let mut max_rel = 0.0f32;
                 for li in 0..acc.len() {
                     let i = ci * CHUNK + li;
-                    let (xi, vi, rhoi, pti) = (pos[i], vel[i], rho[i], pt[i]);
+                    let Packed {
+                        x: xi,
+                        rho: rhoi,
+                        v: vi,
+                        pt: pti,
+                    } = pk[i];
                     let mut a = Vec3::ZERO;
                     let mut visc = Vec3::ZERO;
+                    // Branch-free over the list: the particle itself (r = 0) adds exactly zero.
                     for &j in &ch.nbr[ch.nbr_start[li] as usize..ch.nbr_start[li + 1] as usize] {
-                        let j = j as usize;
-                        if j == i {
-                            continue;
-                        }
-                        let r = xi - pos[j];
-                        let len = r.length();
+                        let q = pk[j as usize];
+                        let r = xi - q.x;
+                        let r2 = r.length_squared();
+                        let len = r2.sqrt();
+                        let inv_len = if len > 1e-9 { 1.0 / len } else { 0.0 };
+                        let d = h - len;
+                        let d = if d > 0.0 { d } else { 0.0 };
                         // 5.5 in its symmetric form, -m_j (p_i/rho_i^2 + p_j/rho_j^2) grad W: the
                         // thesis prints (p_i^2 + p_j^2)/(rho_i rho_j) and omits the sign.
-                        let vx = (vi - vel[j]).dot(r);
-                        let pi = if vx < 0.0 {
-                            max_app = max_app.max(-vx / len.max(1e-6));
-                            -av * vx / ((rhoi + rho[j]) * (len * len + av_eps))
-                        } else {
-                            0.0
-                        };
-                        a -= k.spiky_grad_len(r, len) * (m * (pti + pt[j] + pi));
-                        visc += (vel[j] - vi) * (m / rho[j] * k.viscosity_lap_len(len));
+                        let vx = (vi - q.v).dot(r);
+                        let approach = if vx < 0.0 { vx } else { 0.0 };
+                        max_app = max_app.max(-approach * inv_len);
+                        let pi = -av * approach / ((rhoi + q.rho) * (r2 + av_eps));
+                        // grad W_spiky = -45 / (pi h^6) (h - r)^2 r / |r|.
+                        a -= r * (spiky_c * d * d * inv_len * (m * (pti + q.pt + pi)));
+                        // Viscosity-kernel Laplacian 45 / (pi h^6) (h - r).
+                        visc += (q.v - vi) * (m / q.rho * visc_c * d);
                     }
                     a += visc * (mu / rhoi);
                     let mut f_s = Vec3::ZERO;
@@ -707,11 +789,13 @@ impl SphWind {
                         let su = s as usize;
                         let r = xi - sx[su];
                         let len = r.length();
+                        max_rel = max_rel.max((vi - sv[su]).length());
                         let f = coupling.force_on_wind(
                             &k,
                             r,
                             len,
                             vi - sv[su],
+                            sn[su],
                             rho0 * vol[su],
                             m,
                             rhoi,
@@ -729,9 +813,11 @@ impl SphWind {
                 }
                 ch.max_accel = max_a;
                 ch.max_approach = max_app;
+                ch.max_sensor_rel = max_rel;
             });
         for c in &self.chunks[..n_chunks] {
-            stats.neighbour_pairs += (c.nbr.len() - (c.nbr_start.len() - 1)) as u64;
+            stats.neighbour_pairs +=
+                (c.nbr_start[c.nbr_start.len() - 1] as usize - (c.nbr_start.len() - 1)) as u64;
             stats.sensor_pairs += c.sen.len() as u64;
         }
     }
@@ -739,16 +825,22 @@ impl SphWind {
     /// Symplectic Euler, then the distance check against the sensor sheet (5.2): a particle that
     /// would pass a sensor's plane within its patch stops on its own side, with its normal velocity
     /// relative to the sensor removed; that momentum goes to the sensor.
+    ///
+    /// The check is swept: `crossing` tests where the particle meets the plane, and the sensors
+    /// looked up around the end point are all those within the particle's move plus the largest
+    /// sensor move and patch, which holds every sensor whose patch the particle can pass through
+    /// during the sub-step, however long the move.
     fn integrate(&mut self, dts: f32, sensors: &SensorSet) {
         let n = self.n_active;
         let n_chunks = n.div_ceil(CHUNK);
         self.sensor_grid.build(&self.sensor_x1, self.kernels.h_m);
         let sgrid = &self.sensor_grid;
         let (sx0, sx1) = (&self.sensor_x0, &self.sensor_x1);
-        let sn = &sensors.normals;
+        let (sn0, sn1) = (&self.sensor_n0, &self.sensor_n1);
         let sv = &sensors.velocities;
         let patch = &sensors.patch_radius_m;
-        let h = self.kernels.h_m;
+        let reach = patch.iter().copied().fold(0.0f32, f32::max)
+            + dts * sv.iter().map(|v| v.length()).fold(0.0f32, f32::max);
         let m = self.mass_kg;
         let offset = 1e-3 * self.params.spacing_m;
         let acc = &self.accels;
@@ -775,20 +867,20 @@ impl SphWind {
                         // Up to three passes: a correction against one sensor may meet another's plane.
                         for _ in 0..3 {
                             let mut hit = None;
-                            sgrid.for_each_range(x1, h, |s, e| {
+                            sgrid.for_each_range(x1, reach + (x1 - x0).length(), |s, e| {
                                 for &k in &sgrid.sorted[s..e] {
                                     let k = k as usize;
                                     if hit.is_none() {
-                                        if let Some(c) =
-                                            crossing(x0, x1, sx0[k], sx1[k], sn[k], patch[k])
-                                        {
+                                        if let Some(c) = crossing(
+                                            x0, x1, sx0[k], sx1[k], sn0[k], sn1[k], patch[k],
+                                        ) {
                                             hit = Some((k, c));
                                         }
                                     }
                                 }
                             });
                             let Some((k, (d0, d1))) = hit else { break };
-                            let nk = sn[k];
+                            let nk = sn1[k];
                             x1 += (offset.copysign(d0) - d1) * nk;
                             let vn = (v - sv[k]).dot(nk);
                             if vn * d0 < 0.0 {
@@ -802,11 +894,12 @@ impl SphWind {
                             ch.collisions += 1;
                         }
                         let mut crossed = false;
-                        sgrid.for_each_range(x1, h, |s, e| {
+                        sgrid.for_each_range(x1, reach + (x1 - x0).length(), |s, e| {
                             for &k in &sgrid.sorted[s..e] {
                                 let k = k as usize;
                                 crossed |=
-                                    crossing(x0, x1, sx0[k], sx1[k], sn[k], patch[k]).is_some();
+                                    crossing(x0, x1, sx0[k], sx1[k], sn0[k], sn1[k], patch[k])
+                                        .is_some();
                             }
                         });
                         ch.crossings += crossed as u64;
@@ -818,22 +911,30 @@ impl SphWind {
     }
 
     /// Stable partition: SPH particles (upstream of the far wake) first, the far wake after.
+    /// The SPH particles are those inside the region's box and upstream of `active_downstream_m`
+    /// behind the last kite; the rest (downstream, or thrown sideways out of the box behind the
+    /// kites) are the ballistic far wake. With `active_downstream_m` infinite every particle is
+    /// SPH.
     fn partition_active(&mut self, ambient: &AmbientWind) {
         let n = self.positions.len();
-        let limit = match self.region(ambient) {
-            Some(r) if self.open => Some((r.u, r.s_active)),
-            _ => None,
-        };
-        let Some((u, s_active)) = limit else {
-            self.n_active = n;
-            return;
+        let region = match self.region(ambient) {
+            Some(r) if self.open => r,
+            _ => {
+                self.n_active = n;
+                return;
+            }
         };
         self.scratch.clear();
         self.scratch_b.clear();
         let mut w = 0;
         for r in 0..n {
             let (x, v) = (self.positions[r], self.velocities[r]);
-            if x.dot(u) <= s_active {
+            let sph = if region.s_active.is_finite() {
+                x.dot(region.u) <= region.s_active && region.contains(x)
+            } else {
+                true
+            };
+            if sph {
                 self.positions[w] = x;
                 self.velocities[w] = v;
                 w += 1;
@@ -849,15 +950,31 @@ impl SphWind {
 
     /// Retires particles outside the region around the kites (and below the ground); returns how
     /// many.
-    fn retire(&mut self, ambient: &AmbientWind) -> usize {
+    ///
+    /// Behind the last kite only the far end of the region (and the ground) retires: the wake
+    /// spreads sideways past the kite, and retiring it at the region's sides kept only a fifth of
+    /// the 2.4 s of stream the region holds (measured: 6 200 particles of 30 000 in
+    /// `thesis-single`). What leaves the box behind the kites is ballistic far wake
+    /// (`partition_active`), so it costs no SPH and does not stretch the grid (measured: keeping
+    /// such particles in SPH made the grid 600 000 cells for 7 000 particles).
+    ///
+    /// At `max_particles` the wake furthest downstream makes room for this step's layers, so the
+    /// inflow never misses a layer while there is wake to drop.
+    fn retire(&mut self, dt_s: f32, ambient: &AmbientWind, time_s: f32) -> usize {
         let Some(region) = self.region(ambient) else {
             return 0;
+        };
+        let s_wake = region.s_end - self.params.region_downstream_m;
+        let (u, s_end) = (region.u, region.s_end);
+        let keep = |p: Vec3| {
+            let s = p.dot(u);
+            region.contains(p) || (s > s_wake && s <= s_end && p.y >= 0.0)
         };
         let before = self.positions.len();
         let mut w = 0;
         for r in 0..before {
             let p = self.positions[r];
-            if p.is_finite() && self.velocities[r].is_finite() && region.contains(p) {
+            if p.is_finite() && self.velocities[r].is_finite() && keep(p) {
                 self.positions[w] = p;
                 self.velocities[w] = self.velocities[r];
                 w += 1;
@@ -865,7 +982,41 @@ impl SphWind {
         }
         self.positions.truncate(w);
         self.velocities.truncate(w);
-        before - w
+        // This step's layers (as `emit` will lay them).
+        let d = self.params.spacing_m;
+        let speed = ambient
+            .velocity_at(region.emitter_centre(), time_s)
+            .dot(u)
+            .max(0.0);
+        let layers = ((self.emit_accum_m + speed * dt_s) / d).floor() as usize;
+        let (na, nb) = layer_dims(&region, d);
+        let over = (w + layers * na * nb).saturating_sub(self.params.max_particles);
+        if over > 0 {
+            let mut wake: Vec<(f32, usize)> = (0..w)
+                .map(|i| (self.positions[i].dot(u), i))
+                .filter(|&(s, _)| s > s_wake)
+                .collect();
+            let drop = over.min(wake.len());
+            if drop > 0 {
+                let k = wake.len() - drop;
+                wake.select_nth_unstable_by(k, |a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                let mut gone = vec![false; w];
+                for &(_, i) in &wake[k..] {
+                    gone[i] = true;
+                }
+                let mut kept = 0;
+                for r in 0..w {
+                    if !gone[r] {
+                        self.positions[kept] = self.positions[r];
+                        self.velocities[kept] = self.velocities[r];
+                        kept += 1;
+                    }
+                }
+                self.positions.truncate(kept);
+                self.velocities.truncate(kept);
+            }
+        }
+        before - self.positions.len()
     }
 
     /// Emits whole lattice layers at the emitter plane as the ambient wind carries the previous
@@ -903,8 +1054,7 @@ impl SphWind {
 
     fn emit_layer(&mut self, region: &Region, s: f32, ambient: &AmbientWind, time_s: f32) {
         let d = self.params.spacing_m;
-        let na = ((region.a1 - region.a0) / d).round().max(1.0) as usize;
-        let nb = ((region.b1 - region.b0) / d).round().max(1.0) as usize;
+        let (na, nb) = layer_dims(region, d);
         if self.positions.len() + na * nb > self.params.max_particles {
             return;
         }
@@ -974,6 +1124,13 @@ impl SphWind {
     }
 }
 
+/// Lattice nodes of one emitter layer across and up the emitter's square.
+fn layer_dims(region: &Region, d: f32) -> (usize, usize) {
+    let na = ((region.a1 - region.a0) / d).round().max(1.0) as usize;
+    let nb = ((region.b1 - region.b0) / d).round().max(1.0) as usize;
+    (na, nb)
+}
+
 /// The emitter's frame and the box around the kites in which particles live.
 struct Region {
     /// Along the wind, across it (horizontal), and the third axis.
@@ -1017,5 +1174,29 @@ impl Region {
             && a <= self.a1 + self.margin
             && b >= self.b0 - self.margin
             && b <= self.b1 + self.margin
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A fast oblique move through a sensor's patch that ends beside the patch is a crossing (the
+    /// end point alone would not show it), and a move that passes the plane outside the patch is
+    /// not.
+    #[test]
+    fn the_sheet_check_is_swept() {
+        let (s, n, patch) = (Vec3::ZERO, Vec3::X, 0.05);
+        // Through the plane at y = 0.02 (inside), ending at y = 0.2 (outside the patch).
+        let (x0, x1) = (Vec3::new(-0.1, -0.16, 0.0), Vec3::new(0.1, 0.2, 0.0));
+        let c = crossing(x0, x1, s, s, n, n, patch).expect("the move passes through the patch");
+        assert!(c.0 < 0.0 && c.1 > 0.0, "signed distances {c:?}");
+        // Through the plane at y = 0.1 (outside), ending at y = 0.0 (inside the patch's reach).
+        let (x0, x1) = (Vec3::new(-0.1, 0.2, 0.0), Vec3::new(0.1, 0.0, 0.0));
+        assert!(crossing(x0, x1, s, s, n, n, patch).is_none());
+        // A sensor moving along with the particle: no relative crossing.
+        let (x0, x1) = (Vec3::new(-0.01, 0.0, 0.0), Vec3::new(0.09, 0.0, 0.0));
+        let (s0, s1) = (Vec3::ZERO, Vec3::new(0.1, 0.0, 0.0));
+        assert!(crossing(x0, x1, s0, s1, n, n, patch).is_none());
     }
 }
