@@ -70,8 +70,12 @@ pub struct SphParams {
     /// spread by 2 m/s within a second); a bulk viscosity that acts only between approaching
     /// particles damps them without making the wind as viscous as honey.
     pub artificial_viscosity: f32,
-    /// sigma, wind-kite friction coefficient (table 7.4: 1.0).
+    /// sigma, wind-kite friction coefficient of 5.17/5.18 (table 7.4: 1.0; see `thesis()` for
+    /// the default).
     pub sensor_friction: f32,
+    /// Whether the sensor pressure (5.15) pushes along the sheet's normal (true) or, as the
+    /// thesis writes it, along the line from sensor to particle (false). See `thesis()`.
+    pub sensor_pressure_along_normal: bool,
     /// c_s in the friction's viscous factor, m/s (thesis 5.3: 90).
     pub friction_sound_speed_m_s: f32,
     /// Acoustic Courant number: sub-step <= cfl * h / (c + v_approach), v_approach the largest
@@ -127,7 +131,15 @@ impl SphParams {
             exponent: 1.0,
             viscosity: 0.01,
             artificial_viscosity: 0.1,
-            sensor_friction: 1.0,
+            // Table 7.4's sigma = 1.0 is physically wrong here: at the 12 cm spacing the friction
+            // stops a layer a kernel radius thick (a real boundary layer is millimetres thick), and
+            // it made 62 % of a plate's force at 90 deg and an edge-on plate's CD 0.25 (measured,
+            // `kitefest bench aero --aero sph --alpha 0 --split --sensor-friction 1`). 0.0025
+            // gives the edge-on plate the wind tunnel's CD ~0.015.
+            sensor_friction: 0.0025,
+            // Pressure on a thin sheet acts along its normal; along sensor-particle lines (the
+            // thesis' 5.15) the sheet's edges push in its plane: 0.17 q A tangential at 10 deg.
+            sensor_pressure_along_normal: true,
             friction_sound_speed_m_s: 90.0,
             // Half the measured limits (docs/RESULTS.md, section 4; `SphWind::substep_count`).
             cfl: 0.5,
@@ -271,6 +283,9 @@ pub struct SphWind {
     sensor_grid: NeighbourGrid,
     sensor_x0: Vec<Vec3>,
     sensor_x1: Vec<Vec3>,
+    /// Sensor normals at the start and end of the sub-step (the sheet turns with the kite).
+    sensor_n0: Vec<Vec3>,
+    sensor_n1: Vec<Vec3>,
     sensor_acc: Vec<[f64; 3]>,
     chunks: Vec<Chunk>,
     focus: Vec<Vec3>,
@@ -329,6 +344,8 @@ impl SphWind {
             sensor_grid: NeighbourGrid::new(),
             sensor_x0: Vec::new(),
             sensor_x1: Vec::new(),
+            sensor_n0: Vec::new(),
+            sensor_n1: Vec::new(),
             sensor_acc: Vec::new(),
             chunks: Vec::new(),
             focus: Vec::new(),
@@ -560,6 +577,12 @@ impl SphWind {
             self.sensor_x0.push(*x + *v * t0);
             self.sensor_x1.push(*x + *v * t1);
         }
+        self.sensor_n0.clear();
+        self.sensor_n1.clear();
+        for k in 0..sensors.len() {
+            self.sensor_n0.push(sensors.normal_at(k, t0));
+            self.sensor_n1.push(sensors.normal_at(k, t1));
+        }
     }
 
     /// Counting sort into cells and permutation of the particle arrays into cell order.
@@ -711,16 +734,12 @@ impl SphWind {
         // Monaghan's Pi_ij = -nu (v_ij . x_ij) / (|x_ij|^2 + eps h^2), nu = 2 alpha h c / (rho_i + rho_j).
         let av = 2.0 * self.params.artificial_viscosity * k.h_m * self.params.sound_speed_m_s;
         let av_eps = 0.01 * k.h2;
-        let coupling = Coupling {
-            rest_density: self.rest_density,
-            friction_sigma: self.params.sensor_friction,
-            friction_sound_speed_m_s: self.params.friction_sound_speed_m_s,
-            epsilon: 0.01,
-        };
+        let coupling = Coupling::new(&self.params, self.rest_density);
         let rho0 = self.rest_density;
         let pk = &self.packed;
         let sx = &self.sensor_x0;
         let sv = &sensors.velocities;
+        let sn = &sensors.normals;
         let vol = &sensors.volumes;
         let (h, spiky_c, visc_c) = (k.h_m, k.spiky_grad_c, k.visc_lap_c);
         let n_chunks = n.div_ceil(CHUNK);
@@ -776,6 +795,7 @@ impl SphWind {
                             r,
                             len,
                             vi - sv[su],
+                            sn[su],
                             rho0 * vol[su],
                             m,
                             rhoi,
@@ -816,7 +836,7 @@ impl SphWind {
         self.sensor_grid.build(&self.sensor_x1, self.kernels.h_m);
         let sgrid = &self.sensor_grid;
         let (sx0, sx1) = (&self.sensor_x0, &self.sensor_x1);
-        let sn = &sensors.normals;
+        let (sn0, sn1) = (&self.sensor_n0, &self.sensor_n1);
         let sv = &sensors.velocities;
         let patch = &sensors.patch_radius_m;
         let reach = patch.iter().copied().fold(0.0f32, f32::max)
@@ -851,16 +871,16 @@ impl SphWind {
                                 for &k in &sgrid.sorted[s..e] {
                                     let k = k as usize;
                                     if hit.is_none() {
-                                        if let Some(c) =
-                                            crossing(x0, x1, sx0[k], sx1[k], sn[k], patch[k])
-                                        {
+                                        if let Some(c) = crossing(
+                                            x0, x1, sx0[k], sx1[k], sn0[k], sn1[k], patch[k],
+                                        ) {
                                             hit = Some((k, c));
                                         }
                                     }
                                 }
                             });
                             let Some((k, (d0, d1))) = hit else { break };
-                            let nk = sn[k];
+                            let nk = sn1[k];
                             x1 += (offset.copysign(d0) - d1) * nk;
                             let vn = (v - sv[k]).dot(nk);
                             if vn * d0 < 0.0 {
@@ -878,7 +898,8 @@ impl SphWind {
                             for &k in &sgrid.sorted[s..e] {
                                 let k = k as usize;
                                 crossed |=
-                                    crossing(x0, x1, sx0[k], sx1[k], sn[k], patch[k]).is_some();
+                                    crossing(x0, x1, sx0[k], sx1[k], sn0[k], sn1[k], patch[k])
+                                        .is_some();
                             }
                         });
                         ch.crossings += crossed as u64;
@@ -908,7 +929,7 @@ impl SphWind {
         let mut w = 0;
         for r in 0..n {
             let (x, v) = (self.positions[r], self.velocities[r]);
-            let sph = if region.s_active.is_finite() {
+            let sph = if self.params.active_downstream_m.is_finite() {
                 x.dot(region.u) <= region.s_active && region.contains(x)
             } else {
                 true
@@ -943,7 +964,12 @@ impl SphWind {
         let Some(region) = self.region(ambient) else {
             return 0;
         };
-        let s_wake = region.s_end - self.params.region_downstream_m;
+        // The last kite's plane.
+        let s_wake = self
+            .focus
+            .iter()
+            .map(|f| f.dot(region.u))
+            .fold(f32::NEG_INFINITY, f32::max);
         let (u, s_end) = (region.u, region.s_end);
         let keep = |p: Vec3| {
             let s = p.dot(u);
@@ -1085,14 +1111,26 @@ impl SphWind {
         }
         let half = 0.5 * p.emitter_side_m;
         let s_emit = s0 - p.emitter_upstream_m;
+        // The stream must fit under the particle cap, or the emitter skips layers and the kites
+        // downstream fly in gaps of vacuum (measured: the train's 6.4 m^2 emitter reached the
+        // 30 000 cap at 1.9 s and its upper kite, starved, fell from 6 m to the ground; with the
+        // cap at 60 000 it stayed at 6 m). The retirement plane comes upstream until the emitter's
+        // lattice, emitter to retirement, would hold 70 % of the cap (the stream slows and widens
+        // at the kites: 30 000 particles filled 4.1 m/m^2... about 1.1 times the lattice's count
+        // per length near the train); never closer than a kernel radius behind the last kite.
+        let area = (a1 - a0 + 2.0 * half) * (b1 - b0 + 2.0 * half);
+        let fit_m = 0.7 * p.max_particles as f32 * p.spacing_m.powi(3) / area.max(1e-6);
+        let s_end = (s1 + p.region_downstream_m)
+            .min(s_emit + fit_m)
+            .max(s1 + p.support_m());
         Some(Region {
             u,
             e1,
             e2,
             s_emit,
             s_kite: p.emitter_upstream_m,
-            s_end: s1 + p.region_downstream_m,
-            s_active: s1 + p.active_downstream_m,
+            s_end,
+            s_active: (s1 + p.active_downstream_m).min(s_end),
             a0: a0 - half,
             a1: a1 + half,
             b0: b0 - half,
@@ -1168,14 +1206,14 @@ mod tests {
         let (s, n, patch) = (Vec3::ZERO, Vec3::X, 0.05);
         // Through the plane at y = 0.02 (inside), ending at y = 0.2 (outside the patch).
         let (x0, x1) = (Vec3::new(-0.1, -0.16, 0.0), Vec3::new(0.1, 0.2, 0.0));
-        let c = crossing(x0, x1, s, s, n, patch).expect("the move passes through the patch");
+        let c = crossing(x0, x1, s, s, n, n, patch).expect("the move passes through the patch");
         assert!(c.0 < 0.0 && c.1 > 0.0, "signed distances {c:?}");
         // Through the plane at y = 0.1 (outside), ending at y = 0.0 (inside the patch's reach).
         let (x0, x1) = (Vec3::new(-0.1, 0.2, 0.0), Vec3::new(0.1, 0.0, 0.0));
-        assert!(crossing(x0, x1, s, s, n, patch).is_none());
+        assert!(crossing(x0, x1, s, s, n, n, patch).is_none());
         // A sensor moving along with the particle: no relative crossing.
         let (x0, x1) = (Vec3::new(-0.01, 0.0, 0.0), Vec3::new(0.09, 0.0, 0.0));
         let (s0, s1) = (Vec3::ZERO, Vec3::new(0.1, 0.0, 0.0));
-        assert!(crossing(x0, x1, s0, s1, n, patch).is_none());
+        assert!(crossing(x0, x1, s0, s1, n, n, patch).is_none());
     }
 }
