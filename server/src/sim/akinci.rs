@@ -260,9 +260,9 @@ pub const ON_SHEET_M: f32 = 1e-5;
 /// the step's normal at both ends, neighbouring sensors of a turning kite disagreed by up to 1e-4
 /// m, and a particle sliding along the sheet was pushed to and fro between them: measured).
 /// Returns the signed distances `(d0, d1)` to the sensor's plane when the particle goes from one side to the other within the
-/// patch (a crossing), else `None`. Swept: both move linearly over the sub-step, and the patch is
-/// tested where the particle meets the plane, not at the end point, so a long oblique move that
-/// passes through the patch is caught.
+/// patch (a crossing), else `None`. Swept: particle, sensor and normal move linearly over the
+/// sub-step, and the patch is tested where the particle meets the plane, not at the end point, so
+/// a long oblique move that passes through the patch is caught.
 ///
 /// A particle that starts within [`ON_SHEET_M`] of the plane is on the sheet and may leave it to
 /// either side: its side is below the rounding of sensor positions, so sensors of one flat sheet
@@ -284,9 +284,9 @@ pub fn crossing(
         return None;
     }
     // d0 and d1 differ in sign (or d1 = 0), so d0 - d1 != 0.
-    let f = d0 / (d0 - d1);
-    let rel = (x0 - s0).lerp(x1 - s1, f);
-    let n = n0.lerp(n1, f).normalize();
+    let t = d0 / (d0 - d1);
+    let rel = (x0 - s0).lerp(x1 - s1, t);
+    let n = n0.lerp(n1, t).normalize_or(n1);
     let lateral = rel - rel.dot(n) * n;
     if lateral.length_squared() > patch * patch {
         return None;

@@ -929,7 +929,7 @@ impl SphWind {
         let mut w = 0;
         for r in 0..n {
             let (x, v) = (self.positions[r], self.velocities[r]);
-            let sph = if region.s_active.is_finite() {
+            let sph = if self.params.active_downstream_m.is_finite() {
                 x.dot(region.u) <= region.s_active && region.contains(x)
             } else {
                 true
@@ -964,7 +964,12 @@ impl SphWind {
         let Some(region) = self.region(ambient) else {
             return 0;
         };
-        let s_wake = region.s_end - self.params.region_downstream_m;
+        // The last kite's plane.
+        let s_wake = self
+            .focus
+            .iter()
+            .map(|f| f.dot(region.u))
+            .fold(f32::NEG_INFINITY, f32::max);
         let (u, s_end) = (region.u, region.s_end);
         let keep = |p: Vec3| {
             let s = p.dot(u);
