@@ -294,6 +294,21 @@ fn hanging_mass_hand_tension_is_its_weight() {
     }
 }
 
+/// A point body of `mass_kg` on line node `node`, predicted at `position` with velocity `velocity`.
+fn point_body(node: usize, position: Vec3, velocity: Vec3, mass_kg: f32) -> BodyLink {
+    BodyLink {
+        node,
+        position,
+        velocity,
+        inv_mass: 1.0 / mass_kg,
+        inv_inertia_world: Mat3::ZERO,
+        arm: Vec3::ZERO,
+        positional_impulse: Vec3::ZERO,
+        force: Vec3::ZERO,
+        tension_n: 0.0,
+    }
+}
+
 /// A kite-sized point body on the far end, pulled by a constant aerodynamic-scale force; returns
 /// (largest segment strain over the last half, mean tension the body reported, mean hand tension).
 fn fly_body(
@@ -319,17 +334,7 @@ fn fly_body(
         let f = pull_n + Vec3::NEG_Y * GRAVITY_M_S2 * mass_kg + force_next;
         v += dt * f / mass_kg;
         let predicted = x + dt * v;
-        let mut links = [BodyLink {
-            node,
-            position: predicted,
-            velocity: v,
-            inv_mass: 1.0 / mass_kg,
-            inv_inertia_world: Mat3::ZERO,
-            arm: Vec3::ZERO,
-            positional_impulse: Vec3::ZERO,
-            force: Vec3::ZERO,
-            tension_n: 0.0,
-        }];
+        let mut links = [point_body(node, predicted, v, mass_kg)];
         line.step(dt, &env(&wind, k as f32 * dt), hand, &mut links);
         let l = links[0];
         let x_new = predicted + l.positional_impulse / mass_kg;
@@ -681,17 +686,7 @@ fn csm_step_cost() {
         for k in 0..steps {
             v += dt * (Vec3::new(20.0, 25.0, 0.0) / 0.3 + Vec3::NEG_Y * GRAVITY_M_S2);
             let predicted = x + dt * v;
-            let mut links = [BodyLink {
-                node,
-                position: predicted,
-                velocity: v,
-                inv_mass: 1.0 / 0.3,
-                inv_inertia_world: Mat3::ZERO,
-                arm: Vec3::ZERO,
-                positional_impulse: Vec3::ZERO,
-                force: Vec3::ZERO,
-                tension_n: 0.0,
-            }];
+            let mut links = [point_body(node, predicted, v, 0.3)];
             line.step(dt, &env(&wind, k as f32 * dt), hand, &mut links);
             let x_new = predicted + links[0].positional_impulse / 0.3;
             v = (x_new - x) / dt;

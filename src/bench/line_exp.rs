@@ -567,6 +567,24 @@ fn stability_map(
 
 const RGB_BLACK: plotters::style::RGBColor = plotters::style::RGBColor(0, 0, 0);
 
+/// Largest stable and smallest failing time step of one method at one axial stiffness on the
+/// stability map (0 and `f64::MAX` when there is none).
+fn stable_and_failing_dt(map: &[LineRunResult], method: LineMethod, ea_n: f64) -> (f64, f64) {
+    let cells = map
+        .iter()
+        .filter(|r| r.spec.method == method && r.spec.ea_n == ea_n);
+    let best = cells
+        .clone()
+        .filter(|r| r.stable)
+        .map(|r| r.spec.dt_s)
+        .fold(0.0, f64::max);
+    let bad = cells
+        .filter(|r| !r.stable)
+        .map(|r| r.spec.dt_s)
+        .fold(f64::MAX, f64::min);
+    (best, bad)
+}
+
 fn stability_words(
     map: &[LineRunResult],
     eas: &[f64],
@@ -594,20 +612,7 @@ fn stability_words(
             line_exp::explicit_dt_limit_s(segments, *ea)
         );
         for m in METHODS {
-            let cells: Vec<&LineRunResult> = map
-                .iter()
-                .filter(|r| r.spec.method == m && r.spec.ea_n == *ea)
-                .collect();
-            let best = cells
-                .iter()
-                .filter(|r| r.stable)
-                .map(|r| r.spec.dt_s)
-                .fold(0.0, f64::max);
-            let first_bad = cells
-                .iter()
-                .filter(|r| !r.stable)
-                .map(|r| r.spec.dt_s)
-                .fold(f64::MAX, f64::min);
+            let (best, first_bad) = stable_and_failing_dt(map, m, *ea);
             s += &if best == 0.0 {
                 " none |".to_string()
             } else if first_bad < best {
@@ -717,20 +722,7 @@ fn line_headlines(
         parts.join("; ")
     ));
     let ea = line_exp::THESIS_EA_N;
-    let cells: Vec<&LineRunResult> = map
-        .iter()
-        .filter(|r| r.spec.method == LineMethod::MassSpring && r.spec.ea_n == ea)
-        .collect();
-    let best = cells
-        .iter()
-        .filter(|r| r.stable)
-        .map(|r| r.spec.dt_s)
-        .fold(0.0, f64::max);
-    let bad = cells
-        .iter()
-        .filter(|r| !r.stable)
-        .map(|r| r.spec.dt_s)
-        .fold(f64::MAX, f64::min);
+    let (best, bad) = stable_and_failing_dt(map, LineMethod::MassSpring, ea);
     let pred = line_exp::explicit_dt_limit_s(segments, ea);
     let other: Vec<String> = [LineMethod::Csm, LineMethod::Xpbd]
         .iter()
