@@ -62,19 +62,7 @@ impl ClientLink for FakeLink {
     }
 }
 
-const SCENE: &str = r#"
-name = "festival"
-[[lines]]
-name = "a"
-hand = [0.0, 1.0, -10.0]
-toward = [20.0, 20.0, -10.0]
-length_m = 30.0
-segment_length_m = 2.0
-method = "xpbd"
-[[kites]]
-name = "red"
-line = "a"
-"#;
+const SCENE: &str = include_str!("loopback_festival.toml");
 
 fn setup(server_kites: usize, passcode: Option<&str>) -> RoomSetup {
     RoomSetup {

@@ -22,20 +22,7 @@ use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::WebSocketStream;
 
 /// A festival of one scene kite on a 30 m line (the room tops it up with server kites).
-pub const FESTIVAL_SCENE: &str = r#"
-name = "festival"
-description = "loopback test festival"
-[[lines]]
-name = "a"
-hand = [0.0, 1.0, -10.0]
-toward = [20.0, 20.0, -10.0]
-length_m = 30.0
-segment_length_m = 2.0
-method = "xpbd"
-[[kites]]
-name = "red"
-line = "a"
-"#;
+pub const FESTIVAL_SCENE: &str = include_str!("../../server/src/loopback_festival.toml");
 
 /// A fresh scene directory under the target directory holding `festival.toml`.
 pub fn scene_dir() -> PathBuf {
