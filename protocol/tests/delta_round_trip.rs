@@ -79,14 +79,8 @@ fn wind_particles_and_sensor_forces_survive_the_round_trip() {
     let mut rng = Rng::new(8);
     let mut w = festival(&[1], 0.0);
     for _ in 0..500 {
-        w.wind_particles.push(
-            [
-                rng.range(-30.0, 30.0),
-                rng.range(0.0, 30.0),
-                rng.range(-30.0, 30.0),
-            ]
-            .map(|c| c as f32),
-        );
+        w.wind_particles
+            .push(rng.point([-30.0, 0.0, -30.0], [30.0, 30.0, 30.0]));
     }
     for _ in 0..64 {
         w.sensor_forces.push((

@@ -272,28 +272,12 @@ fn wind_particles_and_sensor_forces_err_at_most_half_a_step() {
     let mut rng = Rng::new(5);
     let mut w = WorldState::default();
     for _ in 0..3000 {
-        w.wind_particles.push(
-            [
-                rng.range(-50.0, 50.0),
-                rng.range(0.0, 40.0),
-                rng.range(-20.0, 20.0),
-            ]
-            .map(|c| c as f32),
-        );
+        w.wind_particles
+            .push(rng.point([-50.0, 0.0, -20.0], [50.0, 40.0, 20.0]));
     }
     for _ in 0..300 {
-        let p = [
-            rng.range(-5.0, 5.0),
-            rng.range(10.0, 30.0),
-            rng.range(-5.0, 5.0),
-        ]
-        .map(|c| c as f32);
-        let d = [
-            rng.range(-0.57, 0.57),
-            rng.range(-0.57, 0.57),
-            rng.range(-0.57, 0.57),
-        ]
-        .map(|c| c as f32);
+        let p = rng.point([-5.0, 10.0, -5.0], [5.0, 30.0, 5.0]);
+        let d = rng.point([-0.57, -0.57, -0.57], [0.57, 0.57, 0.57]);
         w.sensor_forces.push((p, d));
     }
     let d = QuantState::quantize(&w, &r).dequantize(&r);

@@ -23,6 +23,10 @@ impl Rng {
     pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
         lo + (hi - lo) * self.unit()
     }
+    /// Uniform in the box `lo..hi`, per axis, as f32 (a position on the wire).
+    pub fn point(&mut self, lo: [f64; 3], hi: [f64; 3]) -> [f32; 3] {
+        [0, 1, 2].map(|i| self.range(lo[i], hi[i]) as f32)
+    }
     pub fn below(&mut self, n: usize) -> usize {
         (self.u64() % n as u64) as usize
     }
