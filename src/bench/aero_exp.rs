@@ -489,22 +489,16 @@ pub fn chart_section(ctx: &ChartCtx) -> anyhow::Result<String> {
         let color = PALETTE[i % PALETTE.len()];
         let line = i < 2;
         let marker = if i == 0 { Marker::None } else { Marker::Circle };
-        cl_series.push(Series {
+        let series = |get: &dyn Fn(&_) -> f64| Series {
             label: Some(m.name.clone()),
             color,
-            points: curve(m, &|r| r.cl),
+            points: curve(m, get),
             line,
             marker,
             dashed: false,
-        });
-        cd_series.push(Series {
-            label: Some(m.name.clone()),
-            color,
-            points: curve(m, &|r| r.cd),
-            line,
-            marker,
-            dashed: false,
-        });
+        };
+        cl_series.push(series(&|r| r.cl));
+        cd_series.push(series(&|r| r.cd));
     }
     let xy = |title: &str, y: &str, series: Vec<Series>, legend_left: bool| XyChart {
         title: title.into(),
