@@ -214,13 +214,16 @@ impl<L: ClientLink> RoomCore<L> {
 
     /// Admits a client, or says why not. A pilot gets its kite at once.
     pub fn join(&mut self, req: JoinRequest<L>) -> Result<Welcome, Refusal> {
-        let refuse = |code, message: String| Err(Refusal { code, message });
+        let metrics = self.metrics.clone();
+        let refuse = move |code, message: String| {
+            metrics
+                .joins_refused
+                .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            Err(Refusal { code, message })
+        };
         if let Some(code) = &self.setup.passcode {
             let given = req.passcode.as_deref().unwrap_or("");
             if !constant_time_eq(given.as_bytes(), code.as_bytes()) {
-                self.metrics
-                    .joins_refused
-                    .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                 let what = if req.passcode.is_some() {
                     "wrong passcode"
                 } else {
@@ -233,9 +236,6 @@ impl<L: ClientLink> RoomCore<L> {
             }
         }
         if self.clients.len() >= self.setup.limits.max_clients_per_room {
-            self.metrics
-                .joins_refused
-                .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
             return refuse(
                 ErrorCode::RoomFull,
                 format!("room `{}` has its maximum of clients", self.setup.name),
@@ -250,9 +250,6 @@ impl<L: ClientLink> RoomCore<L> {
             Role::Pilot => {
                 let pilots = self.clients.iter().filter(|c| c.kite.is_some()).count();
                 if pilots >= self.setup.limits.max_pilots_per_room {
-                    self.metrics
-                        .joins_refused
-                        .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                     return refuse(
                         ErrorCode::RoomFull,
                         format!("room `{}` has its maximum of pilots", self.setup.name),
@@ -274,9 +271,6 @@ impl<L: ClientLink> RoomCore<L> {
                         {
                             Some(id) => id,
                             None => {
-                                self.metrics
-                                    .joins_refused
-                                    .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                                 return refuse(
                                     ErrorCode::RoomFull,
                                     format!(
