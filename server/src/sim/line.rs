@@ -216,6 +216,9 @@ pub struct Line {
     /// Tension of each segment at the last step, N, where the method estimates it (CSM: the
     /// least-squares string fit of the nodes' motion, `segment_tensions`). Zero otherwise.
     pub segment_tensions_n: Vec<f32>,
+    /// Impulse of each segment in the last step's strain limiting, kg m (CSM's direct
+    /// projection: the warm start of the next step's multipliers; zero otherwise).
+    pub segment_impulses_kg_m: Vec<f64>,
 }
 
 impl Line {
@@ -245,6 +248,7 @@ impl Line {
             tension_hand_n: 0.0,
             tension_end_n: 0.0,
             segment_tensions_n: vec![0.0; n_seg],
+            segment_impulses_kg_m: vec![0.0; n_seg],
         };
         for i in 0..=n_seg {
             line.masses[i] = line.node_mass(i);
@@ -318,12 +322,15 @@ impl Line {
             self.rest_lengths.insert(0, total - l0);
             let t = self.segment_tensions_n[0];
             self.segment_tensions_n.insert(0, t);
+            let p = self.segment_impulses_kg_m[0];
+            self.segment_impulses_kg_m.insert(0, p);
             shift += 1;
         }
         // merge the first segment into the second while it is too short
         while self.rest_lengths[0] < 0.5 * l0 && self.rest_lengths.len() > 1 {
             let short = self.rest_lengths.remove(0);
             self.segment_tensions_n.remove(0);
+            self.segment_impulses_kg_m.remove(0);
             self.rest_lengths[0] += short;
             self.positions.remove(1);
             self.velocities.remove(1);

@@ -64,13 +64,14 @@
 
 use std::cell::RefCell;
 
-use glam::{DMat3, DVec3, Vec3};
+use glam::{DVec3, Vec3};
 
 use super::line::{
     segment_tensions_into, BodyLink, KiteEnd, Line, LineEnd, LineEnv, SegmentTensionScratch,
     StrainLimiting,
 };
 use super::mass_spring::spring_force;
+use super::strain_limit_direct::{project, ProjectionScratch};
 pub use super::string_xpbd::external_forces;
 
 /// How a node moves during a step.
@@ -117,23 +118,12 @@ struct StepScratch {
     saved: Vec<Vec3>,
     saved_impulses: Vec<Vec3>,
     tensions: TensionScratch,
+    projection: ProjectionScratch,
 }
 
 thread_local! {
     static STEP_SCRATCH: RefCell<StepScratch> = RefCell::new(StepScratch::default());
 }
-
-/// Newton iterations of the direct projection; each is exact for the linearised chain, so two or
-/// three bring a kite-scale stretch below 1e-6.
-const DIRECT_ITERATIONS: usize = 100;
-
-/// The direct projection has converged when no segment exceeds its limit by more than this
-/// fraction of a segment length.
-const CONVERGED_FRACTION: f64 = 1e-4;
-
-/// A segment within this fraction of its limit takes part in the direct projection, aiming at
-/// its limit (a slack one can become taut within the step).
-const TAUT_FRACTION: f32 = 0.02;
 
 /// Sweeps of strain limiting (hand to end, then end to hand) when a fixed end or a body inside
 /// the line holds it from the far side too; the last sweep always runs from the hand.
@@ -163,6 +153,7 @@ fn step_in(
         saved,
         saved_impulses,
         tensions,
+        projection,
     } = scratch;
     node_kinds_into(line, links, kinds);
     let kinds = &kinds[..];
@@ -235,7 +226,7 @@ fn step_in(
             saved.clone_from(&line.positions);
             saved_impulses.clear();
             saved_impulses.extend(links.iter().map(|l| l.positional_impulse));
-            project_direct(line, kinds, links, last_limited);
+            project(line, kinds, links, last_limited, projection);
             // The projection's diagonal geometric stiffness can run away (measured: a 30 m line
             // pinned at both ends with a bottom radius of 87 m at 60 Hz, a 20 m one at 30 Hz).
             // Rather than hand on a broken line, this step falls back to the thesis' sweeps.
@@ -543,408 +534,10 @@ pub(crate) fn strain_limit(
     }
 }
 
-/// Inverse mass of a node in the direct projection, a symmetric 3x3 matrix `W` (1/kg): a line
-/// node moves freely along the line (1/m) but across it against its mass plus the geometric
-/// stiffness of its two segments, `g = sum(lambda / len)` (the diagonal of the Hessian of the
-/// length constraints, Tournier et al. 2015), so `W = I / (m + g) + (1/m - 1/(m + g)) t t^T`
-/// with `t` the line's unit tangent there. Without it the linearised solve, which does not see
-/// a segment turn as its nodes move, flings a gram-scale node at a kink under a kite's pull
-/// across the line by metres (`lambda dtheta / m`); with it the kink straightens. A body uses
-/// its generalised inverse mass `1/m + [r]^T I^-1 [r]`; the hand and a fixed end do not move
-/// (`W = 0`). As a matrix every node is handled alike in the solve's inner loops.
-#[derive(Debug, Clone, Copy, Default)]
-struct InvMass {
-    xx: f64,
-    yy: f64,
-    zz: f64,
-    xy: f64,
-    xz: f64,
-    yz: f64,
-}
-
-impl InvMass {
-    /// `across I + (along - across) t t^T`.
-    #[inline(always)]
-    fn line_node(along: f64, across: f64, t: DVec3) -> Self {
-        let k = along - across;
-        Self {
-            xx: across + k * t.x * t.x,
-            yy: across + k * t.y * t.y,
-            zz: across + k * t.z * t.z,
-            xy: k * t.x * t.y,
-            xz: k * t.x * t.z,
-            yz: k * t.y * t.z,
-        }
-    }
-
-    /// `1/m I + [r]^T I^-1 [r]` of a body at its attachment point.
-    fn body(l: &BodyLink) -> Self {
-        let r = l.arm.as_dvec3();
-        let cross = DMat3::from_cols(
-            DVec3::new(0.0, r.z, -r.y),
-            DVec3::new(-r.z, 0.0, r.x),
-            DVec3::new(r.y, -r.x, 0.0),
-        );
-        let m = DMat3::from_diagonal(DVec3::splat(l.inv_mass as f64))
-            + cross.transpose() * l.inv_inertia_world.as_dmat3() * cross;
-        Self {
-            xx: m.x_axis.x,
-            yy: m.y_axis.y,
-            zz: m.z_axis.z,
-            xy: 0.5 * (m.y_axis.x + m.x_axis.y),
-            xz: 0.5 * (m.z_axis.x + m.x_axis.z),
-            yz: 0.5 * (m.z_axis.y + m.y_axis.z),
-        }
-    }
-
-    /// Displacement under impulse `p`, m.
-    #[inline(always)]
-    fn apply(&self, p: DVec3) -> DVec3 {
-        DVec3::new(
-            self.xx * p.x + self.xy * p.y + self.xz * p.z,
-            self.xy * p.x + self.yy * p.y + self.yz * p.z,
-            self.xz * p.x + self.yz * p.y + self.zz * p.z,
-        )
-    }
-}
-
-/// Working arrays of the direct projection, kept per thread so that a step allocates nothing
-/// (scratch only: nothing in them outlives a call, so the thread count cannot change a result).
-#[derive(Default)]
-struct DirectScratch {
-    estimate: Vec<f64>,
-    applied: Vec<f64>,
-    lambda: Vec<f64>,
-    nrm: Vec<DVec3>,
-    /// `1 / length` of each segment, 1/m (a division per segment, not one per component).
-    inv_len: Vec<f64>,
-    c: Vec<f64>,
-    active: Vec<bool>,
-    active_estimate: Vec<bool>,
-    /// `1 / m` of each node, 1/kg.
-    inv_along: Vec<f64>,
-    /// Inverse mass of each node this iteration.
-    w: Vec<InvMass>,
-    /// Inverse mass of each body's node (zero elsewhere), for the whole projection.
-    body_w: Vec<InvMass>,
-    tri: Tridiagonal,
-}
-
-/// Rows of the tridiagonal system of [`solve_tridiagonal`].
-#[derive(Default)]
-struct Tridiagonal {
-    /// Diagonal of each active row, before elimination.
-    dg: Vec<f64>,
-    /// Coefficient of `lambda_(s+1)` in row s (= of `lambda_s` in row s + 1) when both are active.
-    off: Vec<f64>,
-    /// `1 / diagonal` of each row after elimination.
-    diag: Vec<f64>,
-    upper: Vec<f64>,
-    rhs: Vec<f64>,
-}
-
-thread_local! {
-    static SCRATCH: RefCell<DirectScratch> = RefCell::new(DirectScratch::default());
-}
-
 /// Clears `v` and fills it with `len` copies of `value`, keeping its allocation.
 fn refill<T: Clone>(v: &mut Vec<T>, len: usize, value: T) {
     v.clear();
     v.resize(len, value);
-}
-
-/// `v` with `len` elements of unspecified value (the caller writes every one), keeping its
-/// allocation.
-fn sized<T: Clone + Default>(v: &mut Vec<T>, len: usize) -> &mut [T] {
-    if v.len() != len {
-        v.clear();
-        v.resize(len, T::default());
-    }
-    &mut v[..]
-}
-
-/// The direct strain limiting of one step: Newton iterations of the projection of every
-/// segment (of `0..last`) longer than `(1 + max_strain) l0` back to its limit. Each iteration
-/// gives every taut segment a pulling impulse `lambda_s` along it such that, linearised, they
-/// all come back together:
-/// `(n_s W_s n_s + n_s W_(s+1) n_s) lambda_s - n_(s-1) W_s n_s lambda_(s-1)
-///  - n_s W_(s+1) n_(s+1) lambda_(s+1) = C_s`
-/// (`W` the projection masses of [`InvMass`], `n` the unit segment directions), a
-/// tridiagonal system solved in O(n), in f64: a light line between the hand and a heavy kite is
-/// nearly a chain between two fixed points, whose matrix has a condition number of about
-/// `n^2 m_kite / m_node` (1e9 for 300 nodes and a 0.3 kg kite), beyond f32. A rope only pulls: a
-/// segment whose impulse comes out negative is dropped and the system solved again. The
-/// geometric stiffness uses the tension found so far (first from a solve without it).
-fn project_direct(line: &mut Line, kinds: &[NodeKind], links: &mut [BodyLink], last: usize) {
-    if last == 0 {
-        return;
-    }
-    SCRATCH.with(|s| project_direct_in(line, kinds, links, last, &mut s.borrow_mut()));
-}
-
-fn project_direct_in(
-    line: &mut Line,
-    kinds: &[NodeKind],
-    links: &mut [BodyLink],
-    last: usize,
-    w: &mut DirectScratch,
-) {
-    let n = line.positions.len();
-    // every element of these is written before it is read
-    sized(&mut w.estimate, last);
-    sized(&mut w.nrm, last);
-    sized(&mut w.inv_len, last);
-    sized(&mut w.c, last);
-    sized(&mut w.active, last);
-    sized(&mut w.w, n);
-    refill(&mut w.body_w, n, InvMass::default());
-    for (i, kind) in kinds.iter().enumerate() {
-        if let NodeKind::Body(k) = *kind {
-            w.body_w[i] = InvMass::body(&links[k]);
-        }
-    }
-    refill(&mut w.applied, last, 0.0); // accumulated lambda, kg m
-    w.inv_along.clear();
-    w.inv_along
-        .extend(line.masses.iter().map(|m| 1.0 / *m as f64));
-    // The geometric stiffness needs the tension: first from a solve without it (not applied),
-    // then what has been applied so far. (Warm-starting it from the last step's tension was
-    // tried twice. It diverges on a pinned line: a stiffer line across needs more tension along
-    // it. With a kite it converges in two solves instead of six, but to another line: the cold
-    // first iteration is what straightens the line under the kite's pull within the step, and
-    // from a warm start kinks stay in (measured on `thesis-single-table`: the kite at 24 degrees
-    // of elevation instead of 55).)
-    let mut first = true;
-    let mut applied_any = false;
-    let max_strain = line.params.csm.max_strain.max(0.0) as f64;
-    let converged = CONVERGED_FRACTION * line.params.segment_length_m as f64;
-    let taut = TAUT_FRACTION as f64;
-    for _ in 0..DIRECT_ITERATIONS {
-        let mut worst = 0.0f64;
-        {
-            let (pos, rest) = (&line.positions[..last + 1], &line.rest_lengths[..last]);
-            let (lens, nrms, cs, actives) = (
-                &mut w.inv_len[..last],
-                &mut w.nrm[..last],
-                &mut w.c[..last],
-                &mut w.active[..last],
-            );
-            let mut prev = pos[0].as_dvec3();
-            for s in 0..last {
-                let next = pos[s + 1].as_dvec3();
-                let d = next - prev;
-                prev = next;
-                let len = d.length();
-                let l_max = (1.0 + max_strain) * rest[s] as f64;
-                let excess = len - l_max;
-                // Taut and nearly taut segments take part too: a pull at one end has to reach
-                // the other end through them within this solve. A slack one aims at its limit
-                // (its excess is negative): it comes out pulling there or pushing and is
-                // dropped. Left out, a segment at the hand a millimetre slack let the kite's
-                // pull slide the whole line towards the kite in the first iteration (measured:
-                // 3 cm of stretch at the hand).
-                let active = excess > -taut * l_max && len > 0.0;
-                let inv_len = 1.0 / len.max(1e-9);
-                lens[s] = inv_len;
-                actives[s] = active;
-                nrms[s] = if active { d * inv_len } else { DVec3::ZERO };
-                cs[s] = if active { excess } else { 0.0 };
-                worst = worst.max(excess);
-            }
-        }
-        // converged at 1e-4 of a segment (a strain of 1e-4, a hundredth of the 1 % allowed)
-        if worst <= converged {
-            break;
-        }
-        if first {
-            // tension estimate without geometric stiffness (a line node's inverse mass is then
-            // 1/m whatever the direction), not applied
-            let (ia, body_w) = (&w.inv_along, &w.body_w);
-            w.active_estimate.clone_from(&w.active);
-            solve_tridiagonal(
-                |i, v| match kinds[i] {
-                    NodeKind::Free => ia[i] * v,
-                    NodeKind::Body(_) => body_w[i].apply(v),
-                    NodeKind::Hand | NodeKind::Fixed => DVec3::ZERO,
-                },
-                &w.nrm,
-                &w.c,
-                &mut w.active_estimate,
-                last,
-                &mut w.tri,
-                &mut w.estimate,
-            );
-            first = false;
-        }
-        // geometric stiffness of each segment (`tension / len`, kg), each node's from its two
-        let tension = if applied_any { &w.applied } else { &w.estimate };
-        let (inv_lens, masses) = (&w.inv_len, &line.masses);
-        let geo = |s: usize| tension[s].max(0.0) * inv_lens[s];
-        let mut g_before = 0.0;
-        node_inv_masses(
-            kinds,
-            &w.body_w,
-            &w.nrm,
-            last,
-            &w.inv_along,
-            |i| {
-                let g_after = if i < last { geo(i) } else { 0.0 };
-                let inv = 1.0 / (masses[i] as f64 + (g_before + g_after));
-                g_before = g_after;
-                inv
-            },
-            &mut w.w,
-        );
-        let wm = &w.w;
-        solve_tridiagonal(
-            |i, v| wm[i].apply(v),
-            &w.nrm,
-            &w.c,
-            &mut w.active,
-            last,
-            &mut w.tri,
-            &mut w.lambda,
-        );
-        // segment s pulls node s towards s + 1 by lambda_s and node s + 1 back
-        let mut p_before = DVec3::ZERO;
-        let (lambda, nrm, wm) = (&w.lambda[..last], &w.nrm[..last], &w.w[..n]);
-        for (i, kind) in kinds.iter().enumerate() {
-            let p_after = if i < last && lambda[i] > 0.0 {
-                lambda[i] * nrm[i]
-            } else {
-                DVec3::ZERO
-            };
-            let imp = p_after - p_before;
-            p_before = p_after;
-            line.positions[i] += wm[i].apply(imp).as_vec3();
-            if let NodeKind::Body(k) = *kind {
-                links[k].positional_impulse += imp.as_vec3();
-            }
-        }
-        for (a, l) in w.applied.iter_mut().zip(lambda) {
-            *a += *l;
-        }
-        applied_any = true;
-    }
-}
-
-/// Fills `w` with each node's inverse mass: `inv_across(i)` across the line and `1 / m`
-/// (`inv_along`) along its unit tangent (the normalised sum of the directions of its segments)
-/// for a line node (called in node order), the body's for a body, zero for the hand and a
-/// fixed end.
-fn node_inv_masses(
-    kinds: &[NodeKind],
-    body_w: &[InvMass],
-    nrm: &[DVec3],
-    last: usize,
-    inv_along: &[f64],
-    mut inv_across: impl FnMut(usize) -> f64,
-    w: &mut [InvMass],
-) {
-    let mut before = DVec3::ZERO;
-    for (i, kind) in kinds.iter().enumerate() {
-        let after = if i < last { nrm[i] } else { DVec3::ZERO };
-        let across = inv_across(i);
-        w[i] = match kind {
-            NodeKind::Free => {
-                // (normalised without glam's finiteness test: a sum of unit vectors)
-                let v = before + after;
-                let l2 = v.length_squared();
-                let t = if l2 > 1e-30 {
-                    v * (1.0 / l2.sqrt())
-                } else {
-                    DVec3::ZERO
-                };
-                InvMass::line_node(inv_along[i], across, t)
-            }
-            NodeKind::Body(_) => body_w[i],
-            NodeKind::Hand | NodeKind::Fixed => InvMass::default(),
-        };
-        before = after;
-    }
-}
-
-/// Solves the tridiagonal system of [`project_direct`] for the active segments (dropping any
-/// that would push), writing the impulses into `lambda` (0 for inactive segments).
-/// `w_times(i, v)` is `W_i v`, node `i`'s inverse mass applied to `v`.
-fn solve_tridiagonal(
-    w_times: impl Fn(usize, DVec3) -> DVec3,
-    nrm: &[DVec3],
-    c: &[f64],
-    active: &mut [bool],
-    last: usize,
-    tri: &mut Tridiagonal,
-    lambda: &mut Vec<f64>,
-) {
-    let lambda = sized(lambda, last);
-    let (nrm, c, active) = (&nrm[..last], &c[..last], &mut active[..last]);
-    // the coefficients do not change as segments are dropped: computed once
-    let dgs = sized(&mut tri.dg, last);
-    let off = sized(&mut tri.off, last);
-    for s in 0..last {
-        let n_s = nrm[s];
-        let wn = w_times(s + 1, n_s);
-        off[s] = if s + 1 < last {
-            -wn.dot(nrm[s + 1])
-        } else {
-            0.0
-        };
-        dgs[s] = 1.0;
-        if !active[s] {
-            continue;
-        }
-        let dg = n_s.dot(w_times(s, n_s)) + n_s.dot(wn);
-        if dg <= 0.0 {
-            active[s] = false; // between two kinematic nodes: nothing can move
-            continue;
-        }
-        dgs[s] = dg;
-    }
-    let (dgs, off) = (&tri.dg[..last], &tri.off[..last]);
-    let inv_diag = sized(&mut tri.diag, last);
-    let upper = sized(&mut tri.upper, last);
-    let rhs = sized(&mut tri.rhs, last);
-    for _ in 0..4 {
-        // Thomas algorithm on the symmetric tridiagonal system, rows set up as they are
-        // eliminated (an inactive row is `lambda_s = 0`, coupled to nothing)
-        let (mut u_prev, mut r_prev, mut inv_prev) = (0.0f64, 0.0f64, 0.0f64);
-        for s in 0..last {
-            let a = active[s];
-            let mut d = if a { dgs[s] } else { 1.0 };
-            let mut r = if a { c[s] } else { 0.0 };
-            let u = if a && s + 1 < last && active[s + 1] {
-                off[s]
-            } else {
-                0.0
-            };
-            let k = u_prev * inv_prev;
-            d -= k * u_prev;
-            r -= k * r_prev;
-            let inv = 1.0 / d;
-            inv_diag[s] = inv;
-            upper[s] = u;
-            rhs[s] = r;
-            (u_prev, r_prev, inv_prev) = (u, r, inv);
-        }
-        let mut next = 0.0;
-        for s in (0..last).rev() {
-            next = (rhs[s] - upper[s] * next) * inv_diag[s];
-            lambda[s] = next;
-        }
-        let mut dropped = false;
-        for s in 0..last {
-            if active[s] && lambda[s] < 0.0 {
-                active[s] = false;
-                dropped = true;
-            }
-            if !active[s] {
-                lambda[s] = 0.0;
-            }
-        }
-        if !dropped {
-            break;
-        }
-    }
 }
 
 #[cfg(test)]
@@ -988,7 +581,13 @@ mod tests {
                     p.y -= 0.02 * (i % 3) as f32;
                 }
             }
-            project_direct(&mut l, &kinds, &mut [], 10);
+            project(
+                &mut l,
+                &kinds,
+                &mut [],
+                10,
+                &mut ProjectionScratch::default(),
+            );
             assert!(
                 l.max_strain() < 1e-4,
                 "{end:?}: strain {} positions {:?}",
@@ -1018,9 +617,15 @@ mod tests {
             p.y -= 0.0027;
         }
         let kinds = node_kinds(&l, &links);
-        project_direct(&mut l, &kinds, &mut links, n - 1);
+        project(
+            &mut l,
+            &kinds,
+            &mut links,
+            n - 1,
+            &mut ProjectionScratch::default(),
+        );
         assert!(
-            l.max_strain() < 2.0 * CONVERGED_FRACTION as f32,
+            l.max_strain() < 2.0 * crate::sim::strain_limit_direct::CONVERGED_FRACTION as f32,
             "strain {}",
             l.max_strain()
         );
