@@ -44,6 +44,10 @@ const MAX_ITERATIONS: usize = 60;
 /// of a segment length and the last Newton step moved no node further than that.
 pub(crate) const CONVERGED_FRACTION: f64 = 1e-4;
 
+/// The Newton iterations stop when the last step moved no node further than this many
+/// tolerances (and no segment is stretched beyond tolerance).
+const MOVE_FRACTION: f64 = 10.0;
+
 /// `k` of the augmented Lagrangian over the heaviest line node's mass: large enough that a
 /// multiplier update removes most of the constraint error on a 300-node line between a hand
 /// and a heavy kite (`sigma_min(J M^-1 J^T)` about `(pi / n)^2 / m`), small enough that the
@@ -52,6 +56,12 @@ const PENALTY: f64 = 1e6;
 
 /// The geometric stiffness of a segment takes at most this multiple of its multiplier.
 const GEO_CAP: f64 = 2.0;
+
+/// A slack segment within this fraction of its limit is stiff along itself in the Newton
+/// step's matrix (not in the merit function): otherwise a stretched segment beside it is
+/// brought back by stretching it, and the stretch walks along the line one Newton step per
+/// segment.
+const TAUT_FRACTION: f64 = 0.02;
 
 /// Largest move of a node in one Newton step, in segment lengths.
 const STEP_LIMIT: f64 = 0.5;
@@ -181,6 +191,7 @@ pub(crate) struct ProjectionScratch {
     seg: Segments,
     /// The segments at the trial positions.
     seg_t: Segments,
+    blocks: Vec<(f64, f64)>,
     /// Per node: the Newton step and the gradient.
     dx: Vec<DVec3>,
     g: Vec<DVec3>,
@@ -260,21 +271,29 @@ impl Problem<'_> {
     fn newton_step(&self, x: &[DVec3], lambda: &[f64], seg: &Segments, w: &mut Work) {
         let n = x.len();
         let last = self.l_max.len();
-        let block = |s: usize| {
-            // A slack segment (mu = 0) adds nothing. The geometric stiffness is at most twice
-            // the warm multiplier: far from the solution (the kite's move stretches the last
-            // segment by some per cent) mu = lambda + k C is a tension hundreds of times the
-            // line's, and such a stiff line barely bends in the step (any positive stiffness
-            // keeps the step a descent direction; the line search does the rest).
+        // A slack segment (mu = 0) adds nothing. The geometric stiffness is at most twice
+        // the warm multiplier: far from the solution (the kite's move stretches the last
+        // segment by some per cent) mu = lambda + k C is a tension hundreds of times the
+        // line's, and such a stiff line barely bends in the step (any positive stiffness
+        // keeps the step a descent direction; the line search does the rest).
+        for s in 0..last {
             let mu = seg.pull[s];
-            if mu > 0.0 {
+            w.blocks[s] = if mu > 0.0 {
                 let lam = lambda[s];
                 let tension = if lam > 0.0 { mu.min(GEO_CAP * lam) } else { mu };
                 let across = tension * seg.inv_len[s];
-                (across, self.k - across, seg.nrm[s])
+                (across, self.k - across)
+            } else if seg.c[s] > -TAUT_FRACTION * self.l_max[s] as f64 {
+                // nearly taut: as if pulling with its multiplier (see TAUT_FRACTION)
+                let across = lambda[s].max(0.0) * seg.inv_len[s];
+                (across, self.k - across)
             } else {
-                (0.0, 0.0, seg.nrm[s])
-            }
+                (0.0, 0.0)
+            };
+        }
+        let block = |s: usize| {
+            let (a, b) = w.blocks[s];
+            (a, b, seg.nrm[s])
         };
         let mut prev_inv = Sym3::default();
         let mut prev_rhs = DVec3::ZERO;
@@ -337,6 +356,8 @@ impl Problem<'_> {
 
 /// Per-node arrays of a Newton step.
 struct Work<'a> {
+    /// Per segment: `a` and `b` of its Hessian block `a I + b n n^T`.
+    blocks: &'a mut [(f64, f64)],
     dx: &'a mut [DVec3],
     g: &'a mut [DVec3],
     pivot_inv: &'a mut [Sym3],
@@ -412,6 +433,7 @@ pub(crate) fn project(
         sized(&mut sg.c, last);
     }
     let mut work = Work {
+        blocks: sized(&mut w.blocks, last),
         dx: sized(&mut w.dx, n),
         g: sized(&mut w.g, n),
         pivot_inv: sized(&mut w.pivot_inv, n),
@@ -460,7 +482,7 @@ pub(crate) fn project(
         }
         std::mem::swap(x, xt);
         std::mem::swap(seg, seg_t);
-        if t * moved <= tol {
+        if t * moved <= MOVE_FRACTION * tol {
             if seg.worst <= tol {
                 break;
             }
