@@ -27,25 +27,44 @@
 //! 80 segments the line kept 63 degrees of total turning under a 38 N pull and the kite flew at
 //! 43.8 degrees of elevation where the quasi-static prediction is 59.8 (XPBD: 59.7).
 //!
-//! Every multiplier update brings the constraint errors down by about
-//! `1 / (1 + k sigma_min(J M^-1 J^T))`; `k` is [`PENALTY`] times the heaviest line node, so a
-//! few iterations reach the tolerance. The multipliers start at zero each step (a warm start
-//! only saves iterations: the result is the projection's whatever the start).
+//! Each iteration takes the Newton step of that matrix (with the changes below) and a
+//! backtracking line search (Armijo) on the convex function, so a step can only make the
+//! projection better; when the step has become small the multipliers take the segments' pulls
+//! (`lambda = mu`, the augmented Lagrangian's update), which removes the constraint errors
+//! that a finite `k` ([`PENALTY`] times the heaviest line node) leaves. The result does not
+//! depend on where the iterations start, so they start from the last step's multipliers
+//! (`Line::segment_impulses_kg_m`): only the number of iterations changes.
+//!
+//! Changes to the Newton matrix (it stays positive definite, so every step is a descent
+//! direction and the line search keeps the iteration safe):
+//! - the geometric stiffness takes at most [`GEO_CAP`] times the warm multiplier: far from the
+//!   solution `mu = lambda + k C` is hundreds of times the line's tension, and such a stiff
+//!   line barely bends within the step;
+//! - a slack segment within [`TAUT_FRACTION`] of its limit is stiff along itself as if it
+//!   pulled with its multiplier: otherwise the stretched last segment (the kite's move in one
+//!   step) is brought back by stretching the one before it, one Newton step per segment.
+//!
+//! Measured on `bench-single-100` (100 segments of 0.3 m, 60 Hz): about 5 Newton steps per
+//! step (about 9 without the two changes). `kitefest bench flight --segments 10/20/40/80` (table
+//! aerodynamics, 8 m/s): 59.66, 59.67, 59.64, 59.64 degrees of elevation (quasi-static
+//! prediction 59.8, XPBD 59.7; with the diagonal form 59.2, 58.2, 55.1, 43.8).
 
 use glam::{DMat3, DVec3};
 
 use super::line::{BodyLink, Line};
 use super::string_csm::NodeKind;
 
-/// Newton steps (each with a multiplier update) at most.
+/// Newton steps at most.
 const MAX_ITERATIONS: usize = 60;
 
 /// The projection has converged when no segment exceeds its limit by more than this fraction
-/// of a segment length and the last Newton step moved no node further than that.
+/// of a segment length (a strain of 1e-4, a hundredth of the 1 % allowed) and the last Newton
+/// step moved no node further than [`MOVE_FRACTION`] times that.
 pub(crate) const CONVERGED_FRACTION: f64 = 1e-4;
 
-/// The Newton iterations stop when the last step moved no node further than this many
-/// tolerances (and no segment is stretched beyond tolerance).
+/// See [`CONVERGED_FRACTION`]: a step of 3e-4 m on 0.3 m segments. (At one tolerance the
+/// Newton steps do not finish in the few the kite's line needs: measured 1.78M instructions
+/// per step on `bench-single-100` against 0.64M, flight elevations within 0.03 degrees.)
 const MOVE_FRACTION: f64 = 10.0;
 
 /// `k` of the augmented Lagrangian over the heaviest line node's mass: large enough that a
@@ -470,12 +489,7 @@ pub(crate) fn project(
                 xt[i] = x[i] + t * work.dx[i];
             }
             phi_t = prob.evaluate(xt, lambda, seg_t);
-            // Taken if it lowers the merit function (Armijo) or halves the largest stretch:
-            // a step that brings a stretched segment back leaves a second-order residue that
-            // the penalty, k = 1e6 m_node, weighs more than the step's gain (the Maratos
-            // effect), and the merit test alone halves such steps several times in a row.
-            let halves = seg.worst > tol && seg_t.worst <= 0.5 * seg.worst;
-            if phi_t <= phi + 1e-4 * t * slope || halves || t < 1e-3 {
+            if phi_t <= phi + 1e-4 * t * slope || t < 1e-3 {
                 break;
             }
             t *= 0.5;

@@ -11,10 +11,11 @@
 //! 3. eq. 4.9 and 4.10: `v += alpha (g - x) / dt + dt f / m`, `x += dt v` with the external
 //!    forces `f` (gravity and line drag, [`external_forces`]);
 //! 4. strain limiting: every segment longer than `(1 + max_strain) l0` is brought back, by
-//!    [`StrainLimiting::Direct`] (default: one tridiagonal projection of all stretched and taut
-//!    segments at once, weighted by inverse masses, a body's generalised one included) or by the
-//!    thesis' sweeps ([`StrainLimiting::Sweep`], Fig. 4.4: the far node of a stretched segment is
-//!    pulled back along the segment, from the hand towards the far end);
+//!    [`StrainLimiting::Direct`] (default: the mass-weighted projection of the whole line onto
+//!    its length limits, a body's generalised mass included, solved by Newton steps in
+//!    [`strain_limit_direct`](super::strain_limit_direct)) or by the thesis' sweeps
+//!    ([`StrainLimiting::Sweep`], Fig. 4.4: the far node of a stretched segment is pulled back
+//!    along the segment, from the hand towards the far end);
 //! 5. velocities from the positions, and the tensions.
 //!
 //! ## Why the default is not Fig. 4.4
@@ -48,17 +49,19 @@
 //! uniformly curved arc the averaged goals fall on the arc, so only changes of curvature are
 //! resisted, and the error shows on tight curves (`catenary_sweep` in `tests/lines.rs`, sag error
 //! at 1/30, 1/60, 1/120, 1/240 s, 1.5 g/m, 0.1 m segments):
-//! - span 1 m, length 1.2 m (bottom radius 0.5 m): -1.9, -9.2, -63, -90 %: the trap;
-//! - span 5 m, 5.5 m (3.3 m): -1.1, -0.8, 0.0, +1.0 %; span 10 m, 10.5 m (9.2 m): under 0.7 %;
-//! - span 20 m, 20.4 m (29 m, the `line-catenary` scene): -0.04 % at 1/30 s (see below), then
-//!   -0.23, -0.24, -0.14 %; alpha from 0 to 0.8 changed it by 0.01 %;
-//! - span 30 m, 30.15 m (87 m): +73 % at 1/30 s, +0.03 % at 1/60 s, -0.02 % at 1/120 s.
+//! - span 1 m, length 1.2 m (bottom radius 0.5 m): -1.9, -10.3, -63, -90 %: the trap;
+//! - span 5 m, 5.5 m (3.3 m): +0.01, +0.09, -3.6, -3.4 % (at 1/120 and 1/240 s the projection's
+//!   Newton steps stop before the line's small moves per step are finished: +0.2 % at 1/120 s
+//!   with a stop at one tolerance, see `MOVE_FRACTION`);
+//! - span 10 m, 10.5 m (9.2 m): under 0.2 %; span 20 m, 20.4 m (29 m, the `line-catenary`
+//!   scene): under 0.1 %;
+//! - span 30 m, 30.15 m (87 m): -0.27, +0.24, +0.06, +0.02 %.
 //! A kite line at flying tension has a radius of hundreds of metres, so the trap does not bite
-//! there. What does: on long, nearly straight lines pinned at both ends at large dt the
-//! projection with its diagonal geometric stiffness can run away; such a step falls back to the
-//! sweeps (finite, but the last segments stay stretched: largest strain 9 % at 20 m and 1/30 s,
-//! 380 % at 30 m and 1/30 s, 2 to 3 % at 30 m and 1/120 or 1/240 s). With a kite
-//! on the end (a body, not a fixed point) it converged in every case measured.
+//! there. The largest strain is at most 0.01 % in every case of the sweep. (The projection in
+//! its earlier form, with the geometric stiffness as extra mass on each node alone, ran away on
+//! long, nearly straight pinned lines, 20 m at 1/30 s and 30 m at any dt; its steps fell back to
+//! the sweeps and kept 2 to 380 % of strain.) The sweeps remain the fallback of a step whose
+//! projection leaves a segment longer than 1.5 l0 or a non-finite node.
 //! The end tensions of a pinned line come from its momentum balance split along the two end
 //! segments: +1.1 % on `line-catenary` at 60 Hz.
 
@@ -227,9 +230,8 @@ fn step_in(
             saved_impulses.clear();
             saved_impulses.extend(links.iter().map(|l| l.positional_impulse));
             project(line, kinds, links, last_limited, projection);
-            // The projection's diagonal geometric stiffness can run away (measured: a 30 m line
-            // pinned at both ends with a bottom radius of 87 m at 60 Hz, a 20 m one at 30 Hz).
-            // Rather than hand on a broken line, this step falls back to the thesis' sweeps.
+            // Should the projection leave a broken line (it did in its former, diagonal form on
+            // long pinned lines), this step falls back to the thesis' sweeps.
             let broken = line
                 .positions
                 .windows(2)
@@ -243,6 +245,7 @@ fn step_in(
                 for (l, p) in links.iter_mut().zip(saved_impulses.iter()) {
                     l.positional_impulse = *p;
                 }
+                line.segment_impulses_kg_m.fill(0.0); // no warm start from a broken step
                 sweep_strain_limit(line, kinds, links, last_limited);
             }
         }
@@ -311,8 +314,8 @@ fn report_tensions(
         (0..n).map(|i| (line.masses[i] * inv_dt) * (line.velocities[i] - v_old[i]) - forces[i]),
     );
     // (the projection's summed multipliers are no tension: between two fixed points the line's
-    // uniform pull is nearly free under the geometric stiffness, measured at 150 N on a 0.45 N
-    // catenary)
+    // uniform pull was nearly free under the former diagonal geometric stiffness, measured at
+    // 150 N on a 0.45 N catenary)
     segment_tensions_into(
         &line.positions,
         residual,
