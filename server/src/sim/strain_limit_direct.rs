@@ -206,6 +206,7 @@ pub(crate) struct ProjectionScratch {
     /// Mass of each node (a body's generalised one), kg; unused for kinematic nodes.
     mass: Vec<Sym3>,
     kinematic: Vec<bool>,
+    body: Vec<bool>,
     lambda: Vec<f64>,
     seg: Segments,
     /// The segments at the trial positions.
@@ -248,12 +249,24 @@ struct Problem<'a> {
     x0: &'a [DVec3],
     mass: &'a [Sym3],
     kinematic: &'a [bool],
+    /// Whether a node carries a body (its mass is then a full matrix).
+    body: &'a [bool],
     l_max: &'a [f32],
     max_strain: f64,
     k: f64,
 }
 
 impl Problem<'_> {
+    /// `M_i v` (a line node's mass is isotropic: its `xx`).
+    #[inline(always)]
+    fn mass_times(&self, i: usize, v: DVec3) -> DVec3 {
+        if self.body[i] {
+            self.mass[i].apply(v)
+        } else {
+            self.mass[i].xx * v
+        }
+    }
+
     /// The merit function at `x`, `1/2 |x - x0|_M^2 + sum mu^2 / (2 k)` (up to a constant),
     /// filling `seg`.
     fn evaluate(&self, x: &[DVec3], lambda: &[f64], seg: &mut Segments) -> f64 {
@@ -262,7 +275,7 @@ impl Problem<'_> {
         for (i, xi) in x.iter().enumerate() {
             if !self.kinematic[i] {
                 let d = *xi - self.x0[i];
-                phi += 0.5 * d.dot(self.mass[i].apply(d));
+                phi += 0.5 * self.mass_times(i, d).dot(d);
             }
         }
         let mut worst = f64::MIN;
@@ -326,7 +339,7 @@ impl Problem<'_> {
                 continue;
             }
             let mut d = self.mass[i];
-            let mut g = self.mass[i].apply(x[i] - self.x0[i]);
+            let mut g = self.mass_times(i, x[i] - self.x0[i]);
             let mut r_extra = DVec3::ZERO;
             if i > 0 && i - 1 < last {
                 let s = i - 1;
@@ -417,9 +430,11 @@ pub(crate) fn project(
     w.xt.clone_from(&w.x0);
     let mass = sized(&mut w.mass, n);
     let kinematic = sized(&mut w.kinematic, n);
+    let body = sized(&mut w.body, n);
     let mut heaviest = 0.0f64;
     for (i, kind) in kinds.iter().enumerate() {
         kinematic[i] = false;
+        body[i] = matches!(*kind, NodeKind::Body(_));
         match *kind {
             NodeKind::Free => {
                 let m = line.masses[i] as f64;
@@ -464,6 +479,7 @@ pub(crate) fn project(
         x0: &w.x0,
         mass,
         kinematic,
+        body,
         l_max,
         max_strain,
         k,
