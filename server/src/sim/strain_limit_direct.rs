@@ -37,17 +37,21 @@
 //!
 //! Changes to the Newton matrix (it stays positive definite, so every step is a descent
 //! direction and the line search keeps the iteration safe):
-//! - the geometric stiffness takes at most [`GEO_CAP`] times the warm multiplier: far from the
-//!   solution `mu = lambda + k C` is hundreds of times the line's tension, and such a stiff
-//!   line barely bends within the step;
+//! - the geometric stiffness takes the multiplier (the warm one, later the updated one), not
+//!   `mu`: far from the solution `mu = lambda + k C` is hundreds of times the line's tension,
+//!   and such a stiff line barely bends within the step; near it `mu` swings with the residue
+//!   of `C` (measured on `bench-single-100`, instructions per world step: 0.78M with `mu`,
+//!   0.62M and 0.45M with `mu` capped at 2 and 1 times the multiplier, 0.42M with the
+//!   multiplier);
 //! - a slack segment within [`TAUT_FRACTION`] of its limit is stiff along itself as if it
 //!   pulled with its multiplier: otherwise the stretched last segment (the kite's move in one
 //!   step) is brought back by stretching the one before it, one Newton step per segment.
 //!
-//! Measured on `bench-single-100` (100 segments of 0.3 m, 60 Hz): about 5 Newton steps per
-//! step (about 9 without the two changes). `kitefest bench flight --segments 10/20/40/80` (table
-//! aerodynamics, 8 m/s): 59.66, 59.67, 59.64, 59.64 degrees of elevation (quasi-static
-//! prediction 59.8, XPBD 59.7; with the diagonal form 59.2, 58.2, 55.1, 43.8).
+//! Without the two changes `bench-single-100` (100 segments of 0.3 m, 60 Hz) took about 9
+//! Newton steps per step; with them 0.42M instructions per world step against 0.78M.
+//! `kitefest bench flight --segments 10/20/40/80` (table aerodynamics, 8 m/s): 59.66, 59.65,
+//! 59.65, 59.64 degrees of elevation (quasi-static prediction 59.8, XPBD 59.7; with the
+//! diagonal form 59.2, 58.2, 55.1, 43.8).
 
 use glam::{DMat3, DVec3};
 
@@ -63,8 +67,10 @@ const MAX_ITERATIONS: usize = 60;
 pub(crate) const CONVERGED_FRACTION: f64 = 1e-4;
 
 /// See [`CONVERGED_FRACTION`]: a step of 3e-4 m on 0.3 m segments. (At one tolerance the
-/// Newton steps do not finish in the few the kite's line needs: measured 1.78M instructions
-/// per step on `bench-single-100` against 0.64M, flight elevations within 0.03 degrees.)
+/// Newton steps do not finish in the few the kite's line needs: measured 1.69M instructions
+/// per world step on `bench-single-100` against 0.42M, flight elevations within 0.02 degrees;
+/// its price is a pinned 5.5 m catenary of 0.1 m segments at 1/120 and 1/240 s, see
+/// `string_csm`.)
 const MOVE_FRACTION: f64 = 10.0;
 
 /// `k` of the augmented Lagrangian over the heaviest line node's mass: large enough that a
@@ -72,9 +78,6 @@ const MOVE_FRACTION: f64 = 10.0;
 /// and a heavy kite (`sigma_min(J M^-1 J^T)` about `(pi / n)^2 / m`), small enough that the
 /// 3 x 3 blocks stay well conditioned in f64.
 const PENALTY: f64 = 1e6;
-
-/// The geometric stiffness of a segment takes at most this multiple of its multiplier.
-const GEO_CAP: f64 = 2.0;
 
 /// A slack segment within this fraction of its limit is stiff along itself in the Newton
 /// step's matrix (not in the merit function): otherwise a stretched segment beside it is
@@ -303,16 +306,17 @@ impl Problem<'_> {
     fn newton_step(&self, x: &[DVec3], lambda: &[f64], seg: &Segments, w: &mut Work) {
         let n = x.len();
         let last = self.l_max.len();
-        // A slack segment (mu = 0) adds nothing. The geometric stiffness is at most twice
-        // the warm multiplier: far from the solution (the kite's move stretches the last
-        // segment by some per cent) mu = lambda + k C is a tension hundreds of times the
-        // line's, and such a stiff line barely bends in the step (any positive stiffness
-        // keeps the step a descent direction; the line search does the rest).
+        // A slack segment (mu = 0) adds nothing. The geometric stiffness takes the multiplier
+        // (the tension found so far) where there is one, mu = lambda + k C only where there is
+        // none: far from the solution mu is hundreds of times the line's tension (the kite's
+        // move stretches the last segment by some per cent) and such a stiff line barely bends
+        // within the step; near it mu swings with C's residue. (Any positive stiffness keeps
+        // the step a descent direction; the line search does the rest.)
         for s in 0..last {
             let mu = seg.pull[s];
             w.blocks[s] = if mu > 0.0 {
                 let lam = lambda[s];
-                let tension = if lam > 0.0 { mu.min(GEO_CAP * lam) } else { mu };
+                let tension = if lam > 0.0 { lam } else { mu };
                 let across = tension * seg.inv_len[s];
                 (across, self.k - across)
             } else if seg.c[s] > -TAUT_FRACTION * self.l_max[s] as f64 {
