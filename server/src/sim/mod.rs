@@ -28,6 +28,7 @@ pub mod quarantine;
 pub mod reference;
 pub mod scene;
 pub mod sph;
+pub mod sph_pairs;
 pub mod string_csm;
 pub mod string_xpbd;
 pub mod wind;

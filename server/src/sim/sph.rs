@@ -41,6 +41,7 @@ use rayon::prelude::*;
 use super::akinci::{crossing, Coupling, SensorSet};
 use super::grid::{NeighbourGrid, Stencil};
 use super::kernels::Kernels;
+use super::sph_pairs::{neighbours, pair_forces, Coords, Packed, PairConsts, PairIsa};
 use super::wind::AmbientWind;
 
 /// Particles per parallel work unit; fixed so results do not depend on the thread count.
@@ -241,17 +242,6 @@ struct Chunk {
     crossings: u64,
 }
 
-/// What the force pass reads of a neighbour, in one 32-byte record so that a neighbour costs one
-/// cache access: position, density, velocity and p / rho^2.
-#[derive(Debug, Default, Clone, Copy)]
-#[repr(C, align(32))]
-struct Packed {
-    x: Vec3,
-    rho: f32,
-    v: Vec3,
-    pt: f32,
-}
-
 /// The SPH wind, struct of arrays.
 pub struct SphWind {
     pub params: SphParams,
@@ -265,6 +255,9 @@ pub struct SphWind {
     pub fixed_substeps: Option<u32>,
     /// When false, nothing is emitted or retired (a closed box of fluid).
     pub open: bool,
+    /// Instruction set of the pair loops ([`PairIsa::detect`] by default; `Scalar` forces the
+    /// portable path, whose results differ from the SIMD one by float rounding).
+    pub isa: PairIsa,
     /// Particles: the SPH ones first (`..n_active`), then the far wake.
     positions: Vec<Vec3>,
     velocities: Vec<Vec3>,
@@ -274,6 +267,8 @@ pub struct SphWind {
     pressure_terms: Vec<f32>,
     accels: Vec<Vec3>,
     packed: Vec<Packed>,
+    /// Cell-ordered SPH positions as struct of arrays (the SIMD candidate test).
+    coords: Coords,
     scratch: Vec<Vec3>,
     scratch_b: Vec<Vec3>,
     grid: NeighbourGrid,
@@ -329,6 +324,7 @@ impl SphWind {
             gravity: Vec3::ZERO,
             fixed_substeps: None,
             open: true,
+            isa: PairIsa::detect(),
             positions: Vec::new(),
             velocities: Vec::new(),
             n_active: 0,
@@ -336,6 +332,7 @@ impl SphWind {
             pressure_terms: Vec::new(),
             accels: Vec::new(),
             packed: Vec::new(),
+            coords: Coords::default(),
             scratch: Vec::new(),
             scratch_b: Vec::new(),
             grid: NeighbourGrid::new(),
@@ -613,6 +610,9 @@ impl SphWind {
                 *x = p.x;
                 *v = p.v;
             });
+        if self.isa != PairIsa::Scalar {
+            self.coords.fill(&self.positions[..n]);
+        }
         // After the permutation a range of `sorted` is a range of particles.
         for (i, s) in self.grid.sorted.iter_mut().enumerate() {
             *s = i as u32;
@@ -639,6 +639,8 @@ impl SphWind {
         let b = rho0 * self.params.sound_speed_m_s.powi(2) / self.params.exponent;
         let gamma = self.params.exponent;
         let pos = &self.positions;
+        let coords = &self.coords;
+        let isa = self.isa;
         let grid = &self.grid;
         let sgrid = &self.sensor_grid;
         let sx = &self.sensor_x0;
@@ -665,29 +667,23 @@ impl SphWind {
                 ch.nbr_start.clear();
                 ch.sen_start.clear();
                 ch.sen.clear();
-                // `nbr` is written branch-free: every candidate is stored, and the fill `len`
-                // advances only past those within h.
                 let mut len = 0usize;
                 let lo = ci * CHUNK;
                 for li in 0..rho.len() {
                     let xi = pos[lo + li];
                     ch.nbr_start.push(len as u32);
-                    let nbr = &mut ch.nbr;
                     // Sum of (h^2 - r^2)^3 over the particles within h (5.4; itself included).
-                    let mut sum_w = 0.0f32;
-                    grid.for_each_range_stencil(xi, stencil, |s, e| {
-                        if nbr.len() < len + (e - s) {
-                            nbr.resize(len + (e - s) + 1024, 0);
-                        }
-                        for (j, xj) in (s..e).zip(&pos[s..e]) {
-                            let r2 = (xi - *xj).length_squared();
-                            nbr[len] = j as u32;
-                            len += (r2 < h2) as usize;
-                            let q = h2 - r2;
-                            let q = if q > 0.0 { q } else { 0.0 };
-                            sum_w += q * q * q;
-                        }
-                    });
+                    let sum_w = neighbours(
+                        isa,
+                        grid,
+                        stencil,
+                        coords,
+                        pos,
+                        xi,
+                        h2,
+                        &mut ch.nbr,
+                        &mut len,
+                    );
                     ch.sen_start.push(ch.sen.len() as u32);
                     let sen = &mut ch.sen;
                     let mut sum_s = 0.0;
@@ -741,7 +737,15 @@ impl SphWind {
         let sv = &sensors.velocities;
         let sn = &sensors.normals;
         let vol = &sensors.volumes;
-        let (h, spiky_c, visc_c) = (k.h_m, k.spiky_grad_c, k.visc_lap_c);
+        let pc = PairConsts {
+            h: k.h_m,
+            spiky_c: k.spiky_grad_c,
+            visc_c: k.visc_lap_c,
+            m,
+            av,
+            av_eps,
+        };
+        let isa = self.isa;
         let n_chunks = n.div_ceil(CHUNK);
         self.accels[..n]
             .par_chunks_mut(CHUNK)
@@ -761,28 +765,9 @@ impl SphWind {
                         v: vi,
                         pt: pti,
                     } = pk[i];
-                    let mut a = Vec3::ZERO;
-                    let mut visc = Vec3::ZERO;
-                    // Branch-free over the list: the particle itself (r = 0) adds exactly zero.
-                    for &j in &ch.nbr[ch.nbr_start[li] as usize..ch.nbr_start[li + 1] as usize] {
-                        let q = pk[j as usize];
-                        let r = xi - q.x;
-                        let r2 = r.length_squared();
-                        let len = r2.sqrt();
-                        let inv_len = if len > 1e-9 { 1.0 / len } else { 0.0 };
-                        let d = h - len;
-                        let d = if d > 0.0 { d } else { 0.0 };
-                        // 5.5 in its symmetric form, -m_j (p_i/rho_i^2 + p_j/rho_j^2) grad W: the
-                        // thesis prints (p_i^2 + p_j^2)/(rho_i rho_j) and omits the sign.
-                        let vx = (vi - q.v).dot(r);
-                        let approach = if vx < 0.0 { vx } else { 0.0 };
-                        max_app = max_app.max(-approach * inv_len);
-                        let pi = -av * approach / ((rhoi + q.rho) * (r2 + av_eps));
-                        // grad W_spiky = -45 / (pi h^6) (h - r)^2 r / |r|.
-                        a -= r * (spiky_c * d * d * inv_len * (m * (pti + q.pt + pi)));
-                        // Viscosity-kernel Laplacian 45 / (pi h^6) (h - r).
-                        visc += (q.v - vi) * (m / q.rho * visc_c * d);
-                    }
+                    let list = &ch.nbr[ch.nbr_start[li] as usize..ch.nbr_start[li + 1] as usize];
+                    let (mut a, visc, app) = pair_forces(isa, pk, i, list, &pc);
+                    max_app = max_app.max(app);
                     a += visc * (mu / rhoi);
                     let mut f_s = Vec3::ZERO;
                     for &s in &ch.sen[ch.sen_start[li] as usize..ch.sen_start[li + 1] as usize] {
@@ -864,6 +849,7 @@ impl SphWind {
                     };
                     let mut x1 = x0 + v * dts;
                     if !sgrid.is_empty() {
+                        let mut corrected = false;
                         // Up to three passes: a correction against one sensor may meet another's plane.
                         for _ in 0..3 {
                             let mut hit = None;
@@ -892,16 +878,20 @@ impl SphWind {
                                 }
                             }
                             ch.collisions += 1;
+                            corrected = true;
                         }
+                        // Unmoved, the end point was just checked against the same sensors.
                         let mut crossed = false;
-                        sgrid.for_each_range(x1, reach + (x1 - x0).length(), |s, e| {
-                            for &k in &sgrid.sorted[s..e] {
-                                let k = k as usize;
-                                crossed |=
-                                    crossing(x0, x1, sx0[k], sx1[k], sn0[k], sn1[k], patch[k])
-                                        .is_some();
-                            }
-                        });
+                        if corrected {
+                            sgrid.for_each_range(x1, reach + (x1 - x0).length(), |s, e| {
+                                for &k in &sgrid.sorted[s..e] {
+                                    let k = k as usize;
+                                    crossed |=
+                                        crossing(x0, x1, sx0[k], sx1[k], sn0[k], sn1[k], patch[k])
+                                            .is_some();
+                                }
+                            });
+                        }
                         ch.crossings += crossed as u64;
                     }
                     xs[li] = x1;
