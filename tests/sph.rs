@@ -9,6 +9,7 @@ use kitefest_server::experiments::aero_exp;
 use kitefest_server::sim::akinci::SensorSet;
 use kitefest_server::sim::kernels::Kernels;
 use kitefest_server::sim::sph::{SphParams, SphWind};
+use kitefest_server::sim::sph_pairs::PairIsa;
 use kitefest_server::sim::wind::{AmbientWind, WindParams};
 use kitefest_server::sim::{KiteView, Scene, World};
 
@@ -243,6 +244,57 @@ fn sph_is_deterministic_across_thread_counts() {
     let (h1, h2) = (hash(1), hash(2));
     println!("SPH state hash after 0.5 s: 1 thread {h1:016x}, 2 threads {h2:016x}");
     assert_eq!(h1, h2, "SPH state differs between 1 and 2 threads");
+}
+
+/// The SIMD pair loops (when this CPU has them) and the scalar ones compute the same wind: after
+/// one step the stream has the same densities and speeds (compared sorted, as the two paths
+/// order particles differently) up to the float rounding of a different summation order, and
+/// after 0.25 s, with the differences grown by the flow, the plate feels the same force.
+#[test]
+fn simd_and_scalar_pair_loops_agree() {
+    let centre = Vec3::new(0.0, 5.0, 0.0);
+    let ambient = wind8();
+    let run = |isa: PairIsa| {
+        let mut wind = SphWind::new(SphParams::thesis(), 3);
+        wind.isa = isa;
+        wind.set_focus(&[centre]);
+        let mut sensors = SensorSet::new();
+        let (mut rho, mut speed) = (Vec::new(), Vec::new());
+        for s in 0..15 {
+            sensors.clear();
+            plate(&mut sensors, centre, 0.8, 1.2, 13);
+            wind.step(DT, &ambient, s as f32 * DT, &mut sensors);
+            if s == 0 {
+                rho = wind.densities().to_vec();
+                speed = wind.velocities().iter().map(|v| v.length()).collect();
+                rho.sort_by(f32::total_cmp);
+                speed.sort_by(f32::total_cmp);
+            }
+        }
+        (rho, speed, sensors.total_force(), wind.rest_density())
+    };
+    let isa = PairIsa::detect();
+    let (rho_a, speed_a, f_a, rho0) = run(isa);
+    let (rho_b, speed_b, f_b, _) = run(PairIsa::Scalar);
+    assert_eq!(rho_a.len(), rho_b.len(), "particle counts differ");
+    let max_drho = rho_a
+        .iter()
+        .zip(&rho_b)
+        .map(|(a, b)| (a - b).abs() / rho0)
+        .fold(0.0f32, f32::max);
+    let max_dv = speed_a
+        .iter()
+        .zip(&speed_b)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
+    let df = (f_a - f_b).length() / f_b.length();
+    println!(
+        "{isa:?} vs Scalar: after one step density {max_drho:.2e} of rho_0, speed {max_dv:.2e} m/s; after 0.25 s plate force {df:.2e} relative ({f_a} vs {f_b} N)"
+    );
+    assert!(f_b.x > 1.0, "the plate must feel the stream, got {f_b} N");
+    assert!(max_drho < 1e-4, "densities differ by {max_drho} of rho_0");
+    assert!(max_dv < 1e-4, "speeds differ by {max_dv} m/s");
+    assert!(df < 1e-2, "plate forces differ by {df} relative");
 }
 
 fn scene(name: &str) -> Scene {

@@ -293,3 +293,27 @@ pub fn crossing(
     }
     Some((d0, d1))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A fast oblique move through a sensor's patch that ends beside the patch is a crossing (the
+    /// end point alone would not show it), and a move that passes the plane outside the patch is
+    /// not.
+    #[test]
+    fn the_sheet_check_is_swept() {
+        let (s, n, patch) = (Vec3::ZERO, Vec3::X, 0.05);
+        // Through the plane at y = 0.02 (inside), ending at y = 0.2 (outside the patch).
+        let (x0, x1) = (Vec3::new(-0.1, -0.16, 0.0), Vec3::new(0.1, 0.2, 0.0));
+        let c = crossing(x0, x1, s, s, n, n, patch).expect("the move passes through the patch");
+        assert!(c.0 < 0.0 && c.1 > 0.0, "signed distances {c:?}");
+        // Through the plane at y = 0.1 (outside), ending at y = 0.0 (inside the patch's reach).
+        let (x0, x1) = (Vec3::new(-0.1, 0.2, 0.0), Vec3::new(0.1, 0.0, 0.0));
+        assert!(crossing(x0, x1, s, s, n, n, patch).is_none());
+        // A sensor moving along with the particle: no relative crossing.
+        let (x0, x1) = (Vec3::new(-0.01, 0.0, 0.0), Vec3::new(0.09, 0.0, 0.0));
+        let (s0, s1) = (Vec3::ZERO, Vec3::new(0.1, 0.0, 0.0));
+        assert!(crossing(x0, x1, s0, s1, n, n, patch).is_none());
+    }
+}

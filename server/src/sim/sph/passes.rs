@@ -1,0 +1,347 @@
+//! The four passes of one SPH sub-step (thesis 5.1-5.3), in order:
+//! 1. `sort`: counting sort into grid cells, then the particle arrays are permuted into cell
+//!    order, so a stencil row of cells is a contiguous run of particles (cache locality, and the
+//!    8-lane candidate test of [`crate::sim::sph_pairs`]);
+//! 2. `search`: neighbour lists (wind and sensors) with the density (5.4 with the sensor volumes,
+//!    5.14) and p / rho^2 summed in the same pass over the candidates;
+//! 3. `forces`: pressure (5.5), viscosity (5.6) and the sensors' pressure and friction (5.15,
+//!    5.17) over the stored lists, with the sensors' reactions (5.16, 5.19) per chunk;
+//! 4. `integrate`: symplectic Euler with the swept distance check against the sheet (5.2).
+//!
+//! Every pass works on fixed chunks of `CHUNK` particles in parallel, so the result does not
+//! depend on the number of threads.
+
+use glam::Vec3;
+use rayon::prelude::*;
+
+use super::{Chunk, SphWind, StepStats, CHUNK};
+use crate::sim::akinci::{crossing, Coupling, SensorSet};
+use crate::sim::grid::Stencil;
+use crate::sim::sph_pairs::{neighbours, pair_forces, Packed, PairConsts, PairIsa};
+
+impl SphWind {
+    /// Counting sort into cells and permutation of the particle arrays into cell order.
+    pub(super) fn sort(&mut self) {
+        let h = self.kernels.h_m;
+        // Scalar: cells of h/2, whose trimmed row ranges hold about 2.5 times the neighbours,
+        // against 6.5 times for cells of h. SIMD: cells of h, 9 rows of about 24 candidates
+        // rather than 25 rows of about 5, which would leave most of the 8 lanes idle and pay the
+        // row lookup 25 times.
+        let n = self.n_active;
+        let cell = if self.isa == PairIsa::Scalar {
+            0.5 * h
+        } else {
+            h
+        };
+        self.grid.build(&self.positions[..n], cell);
+        let order = &self.grid.sorted;
+        self.packed.resize(n, Packed::default());
+        let (pos, vel) = (&self.positions, &self.velocities);
+        self.packed
+            .par_iter_mut()
+            .with_min_len(4096)
+            .zip(order.par_iter())
+            .for_each(|(d, &o)| {
+                d.x = pos[o as usize];
+                d.v = vel[o as usize];
+            });
+        let packed = &self.packed;
+        self.positions[..n]
+            .par_iter_mut()
+            .with_min_len(4096)
+            .zip(self.velocities[..n].par_iter_mut())
+            .zip(packed.par_iter())
+            .for_each(|((x, v), p)| {
+                *x = p.x;
+                *v = p.v;
+            });
+        if self.isa != PairIsa::Scalar {
+            self.coords.fill(&self.positions[..n]);
+        }
+        // After the permutation a range of `sorted` is a range of particles.
+        for (i, s) in self.grid.sorted.iter_mut().enumerate() {
+            *s = i as u32;
+        }
+        let n_chunks = n.div_ceil(CHUNK);
+        if self.chunks.len() < n_chunks {
+            self.chunks.resize_with(n_chunks, Chunk::default);
+        }
+        self.densities.resize(n, 0.0);
+        self.pressure_terms.resize(n, 0.0);
+        self.accels.resize(n, Vec3::ZERO);
+    }
+
+    /// Neighbour lists (wind particles and sensors within h of each particle, the particle itself
+    /// included) and, from the same distances, the density with sensor volumes (5.4, 5.14) and
+    /// the pressure term p / rho^2.
+    pub(super) fn search(&mut self, sensors: &SensorSet) {
+        let n = self.n_active;
+        let n_chunks = n.div_ceil(CHUNK);
+        self.sensor_grid.build(&self.sensor_x0, self.kernels.h_m);
+        let k = self.kernels;
+        let m = self.mass_kg;
+        let rho0 = self.rest_density;
+        let b = rho0 * self.params.sound_speed_m_s.powi(2) / self.params.exponent;
+        let gamma = self.params.exponent;
+        let pos = &self.positions;
+        let coords = &self.coords;
+        let isa = self.isa;
+        let grid = &self.grid;
+        let sgrid = &self.sensor_grid;
+        let sx = &self.sensor_x0;
+        let vol = &sensors.volumes;
+        let h2 = k.h2;
+        if self.stencil.as_ref().is_none_or(|(c, _)| *c != grid.cell_m) {
+            self.stencil = Some((grid.cell_m, Stencil::new(k.h_m, grid.cell_m)));
+        }
+        let stencil = &self.stencil.as_ref().expect("stencil just built").1;
+        if self
+            .sensor_stencil
+            .as_ref()
+            .is_none_or(|(c, _)| *c != sgrid.cell_m)
+        {
+            self.sensor_stencil = Some((sgrid.cell_m, Stencil::new(k.h_m, sgrid.cell_m)));
+        }
+        let sensor_stencil = &self.sensor_stencil.as_ref().expect("stencil just built").1;
+        self.chunks[..n_chunks]
+            .par_iter_mut()
+            .zip(self.densities[..n].par_chunks_mut(CHUNK))
+            .zip(self.pressure_terms[..n].par_chunks_mut(CHUNK))
+            .enumerate()
+            .for_each(|(ci, ((ch, rho), pt))| {
+                ch.nbr_start.clear();
+                ch.sen_start.clear();
+                ch.sen.clear();
+                let mut len = 0usize;
+                let lo = ci * CHUNK;
+                for li in 0..rho.len() {
+                    let xi = pos[lo + li];
+                    ch.nbr_start.push(len as u32);
+                    // Sum of (h^2 - r^2)^3 over the particles within h (5.4; itself included).
+                    let sum_w = neighbours(
+                        isa,
+                        grid,
+                        stencil,
+                        coords,
+                        pos,
+                        xi,
+                        h2,
+                        &mut ch.nbr,
+                        &mut len,
+                    );
+                    ch.sen_start.push(ch.sen.len() as u32);
+                    let sen = &mut ch.sen;
+                    let mut sum_s = 0.0;
+                    sgrid.for_each_range_stencil(xi, sensor_stencil, |s, e| {
+                        for &kk in &sgrid.sorted[s..e] {
+                            let r2 = (xi - sx[kk as usize]).length_squared();
+                            if r2 < h2 {
+                                sen.push(kk);
+                                sum_s += vol[kk as usize] * k.poly6_r2(r2);
+                            }
+                        }
+                    });
+                    let r = m * k.poly6_alpha1 * sum_w + rho0 * sum_s;
+                    let p = if gamma == 1.0 {
+                        b * (r / rho0 - 1.0)
+                    } else {
+                        b * ((r / rho0).powf(gamma) - 1.0)
+                    };
+                    rho[li] = r;
+                    pt[li] = p.max(0.0) / (r * r);
+                }
+                ch.nbr_start.push(len as u32);
+                ch.sen_start.push(ch.sen.len() as u32);
+            });
+        let (rho, pt) = (&self.densities, &self.pressure_terms);
+        self.packed
+            .par_iter_mut()
+            .with_min_len(4096)
+            .enumerate()
+            .for_each(|(i, p)| {
+                p.rho = rho[i];
+                p.pt = pt[i];
+            });
+    }
+
+    /// Accelerations from pressure (5.5), viscosity (5.6) and the sensors (5.15, 5.17); the
+    /// sensors' reactions (5.16, 5.19) are recorded per chunk.
+    pub(super) fn forces(&mut self, sensors: &SensorSet, stats: &mut StepStats) {
+        let n = self.n_active;
+        let k = self.kernels;
+        let m = self.mass_kg;
+        let mu = self.params.viscosity;
+        let g = self.gravity;
+        // Monaghan's Pi_ij = -nu (v_ij . x_ij) / (|x_ij|^2 + eps h^2), nu = 2 alpha h c / (rho_i + rho_j).
+        let av = 2.0 * self.params.artificial_viscosity * k.h_m * self.params.sound_speed_m_s;
+        let av_eps = 0.01 * k.h2;
+        let coupling = Coupling::new(&self.params, self.rest_density);
+        let rho0 = self.rest_density;
+        let pk = &self.packed;
+        let sx = &self.sensor_x0;
+        let sv = &sensors.velocities;
+        let sn = &sensors.normals;
+        let vol = &sensors.volumes;
+        let pc = PairConsts {
+            h: k.h_m,
+            spiky_c: k.spiky_grad_c,
+            visc_c: k.visc_lap_c,
+            m,
+            av,
+            av_eps,
+        };
+        let isa = self.isa;
+        let n_chunks = n.div_ceil(CHUNK);
+        self.accels[..n]
+            .par_chunks_mut(CHUNK)
+            .zip(self.chunks[..n_chunks].par_iter_mut())
+            .enumerate()
+            .for_each(|(ci, (acc, ch))| {
+                ch.sensor_forces.clear();
+                ch.wind_from_sensors = [0.0; 3];
+                let mut max_a = 0.0f32;
+                let mut max_app = 0.0f32;
+                let mut max_rel = 0.0f32;
+                for li in 0..acc.len() {
+                    let i = ci * CHUNK + li;
+                    let Packed {
+                        x: xi,
+                        rho: rhoi,
+                        v: vi,
+                        pt: pti,
+                    } = pk[i];
+                    let list = &ch.nbr[ch.nbr_start[li] as usize..ch.nbr_start[li + 1] as usize];
+                    let (mut a, visc, app) = pair_forces(isa, pk, i, list, &pc);
+                    max_app = max_app.max(app);
+                    a += visc * (mu / rhoi);
+                    let mut f_s = Vec3::ZERO;
+                    for &s in &ch.sen[ch.sen_start[li] as usize..ch.sen_start[li + 1] as usize] {
+                        let su = s as usize;
+                        let r = xi - sx[su];
+                        let len = r.length();
+                        max_rel = max_rel.max((vi - sv[su]).length());
+                        let f = coupling.force_on_wind(
+                            &k,
+                            r,
+                            len,
+                            vi - sv[su],
+                            sn[su],
+                            rho0 * vol[su],
+                            m,
+                            rhoi,
+                            pti,
+                        );
+                        f_s += f;
+                        ch.sensor_forces.push((s, -f));
+                    }
+                    for c in 0..3 {
+                        ch.wind_from_sensors[c] += f_s[c] as f64;
+                    }
+                    a += f_s / m;
+                    max_a = max_a.max(a.length());
+                    acc[li] = a + g;
+                }
+                ch.max_accel = max_a;
+                ch.max_approach = max_app;
+                ch.max_sensor_rel = max_rel;
+            });
+        for c in &self.chunks[..n_chunks] {
+            stats.neighbour_pairs +=
+                (c.nbr_start[c.nbr_start.len() - 1] as usize - (c.nbr_start.len() - 1)) as u64;
+            stats.sensor_pairs += c.sen.len() as u64;
+        }
+    }
+
+    /// Symplectic Euler, then the distance check against the sensor sheet (5.2): a particle that
+    /// would pass a sensor's plane within its patch stops on its own side, with its normal velocity
+    /// relative to the sensor removed; that momentum goes to the sensor.
+    ///
+    /// The check is swept: `crossing` tests where the particle meets the plane, and the sensors
+    /// looked up around the end point are all those within the particle's move plus the largest
+    /// sensor move and patch, which holds every sensor whose patch the particle can pass through
+    /// during the sub-step, however long the move.
+    pub(super) fn integrate(&mut self, dts: f32, sensors: &SensorSet) {
+        let n = self.n_active;
+        let n_chunks = n.div_ceil(CHUNK);
+        self.sensor_grid.build(&self.sensor_x1, self.kernels.h_m);
+        let sgrid = &self.sensor_grid;
+        let (sx0, sx1) = (&self.sensor_x0, &self.sensor_x1);
+        let (sn0, sn1) = (&self.sensor_n0, &self.sensor_n1);
+        let sv = &sensors.velocities;
+        let patch = &sensors.patch_radius_m;
+        let reach = patch.iter().copied().fold(0.0f32, f32::max)
+            + dts * sv.iter().map(|v| v.length()).fold(0.0f32, f32::max);
+        let m = self.mass_kg;
+        let offset = 1e-3 * self.params.spacing_m;
+        let acc = &self.accels;
+        let inflow = self.inflow;
+        self.positions[..n]
+            .par_chunks_mut(CHUNK)
+            .zip(self.velocities[..n].par_chunks_mut(CHUNK))
+            .zip(self.chunks[..n_chunks].par_iter_mut())
+            .enumerate()
+            .for_each(|(ci, ((xs, vs), ch))| {
+                ch.impulses.clear();
+                ch.wind_impulse = [0.0; 3];
+                ch.collisions = 0;
+                ch.crossings = 0;
+                for li in 0..xs.len() {
+                    let i = ci * CHUNK + li;
+                    let x0 = xs[li];
+                    let mut v = match inflow {
+                        Some((u, s_end, v_amb)) if x0.dot(u) < s_end => v_amb,
+                        _ => vs[li] + acc[i] * dts,
+                    };
+                    let mut x1 = x0 + v * dts;
+                    if !sgrid.is_empty() {
+                        let mut corrected = false;
+                        // Up to three passes: a correction against one sensor may meet another's plane.
+                        for _ in 0..3 {
+                            let mut hit = None;
+                            sgrid.for_each_range(x1, reach + (x1 - x0).length(), |s, e| {
+                                for &k in &sgrid.sorted[s..e] {
+                                    let k = k as usize;
+                                    if hit.is_none() {
+                                        if let Some(c) = crossing(
+                                            x0, x1, sx0[k], sx1[k], sn0[k], sn1[k], patch[k],
+                                        ) {
+                                            hit = Some((k, c));
+                                        }
+                                    }
+                                }
+                            });
+                            let Some((k, (d0, d1))) = hit else { break };
+                            let nk = sn1[k];
+                            x1 += (offset.copysign(d0) - d1) * nk;
+                            let vn = (v - sv[k]).dot(nk);
+                            if vn * d0 < 0.0 {
+                                let dv = -vn * nk;
+                                v += dv;
+                                ch.impulses.push((k as u32, -m * dv));
+                                for c in 0..3 {
+                                    ch.wind_impulse[c] += (m * dv[c]) as f64;
+                                }
+                            }
+                            ch.collisions += 1;
+                            corrected = true;
+                        }
+                        // Unmoved, the end point was just checked against the same sensors.
+                        let mut crossed = false;
+                        if corrected {
+                            sgrid.for_each_range(x1, reach + (x1 - x0).length(), |s, e| {
+                                for &k in &sgrid.sorted[s..e] {
+                                    let k = k as usize;
+                                    crossed |=
+                                        crossing(x0, x1, sx0[k], sx1[k], sn0[k], sn1[k], patch[k])
+                                            .is_some();
+                                }
+                            });
+                        }
+                        ch.crossings += crossed as u64;
+                    }
+                    xs[li] = x1;
+                    vs[li] = v;
+                }
+            });
+    }
+}
