@@ -4,15 +4,17 @@
 //! 8-wide loop chosen at run time ([`PairIsa::detect`]).
 //!
 //! After the counting sort the particle arrays are in cell order, so a stencil row of cells is a
-//! contiguous run of particles: [`candidates`] tests eight of them per instruction from the
+//! contiguous run of particles: [`neighbours`] tests eight of them per instruction from the
 //! struct-of-arrays coordinates and appends those within h to the neighbour list (a compress by a
 //! permutation table). [`pair_forces`] loads eight neighbours' 32-byte [`Packed`] records and
 //! transposes them into eight lanes of position, density, velocity and p / rho^2.
 //!
-//! The SIMD and scalar paths sum in different orders (eight partial sums, fused multiply-adds),
-//! so their results differ by float rounding (measured: relative 1e-6 on a density, the plate
-//! figures within 1e-3); each path is deterministic, and the choice is made once per process,
-//! so 1 and 2 threads on one machine take the same path and give the same state bit for bit.
+//! The SIMD and scalar paths sum in different orders (eight partial sums, fused multiply-adds,
+//! and the SIMD path's grid cells of h rather than h/2 order the particles differently), so their
+//! results differ by float rounding: after one step 8e-7 of rho_0 on a density and 5e-6 m/s on a
+//! speed, after 0.25 s 2e-4 of the plate's force (`tests/sph.rs`). Each path is deterministic, and
+//! the choice is made once per process (`SphWind::isa`), so 1 and 2 threads on one machine take
+//! the same path and give the same state bit for bit.
 
 use glam::Vec3;
 
@@ -72,15 +74,10 @@ pub(super) struct Coords {
 pub(super) const PAD: usize = 8;
 
 impl Coords {
-    pub fn fill(&mut self, pos: &[Vec3]) {
-        for (c, get) in [
-            (&mut self.x, (|p: &Vec3| p.x) as fn(&Vec3) -> f32),
-            (&mut self.y, |p: &Vec3| p.y),
-            (&mut self.z, |p: &Vec3| p.z),
-        ] {
-            c.clear();
-            c.extend(pos.iter().map(get));
-            c.extend(std::iter::repeat_n(0.0, PAD));
+    /// Room for `n` particles and the padding (the caller fills `..n`).
+    pub fn resize(&mut self, n: usize) {
+        for c in [&mut self.x, &mut self.y, &mut self.z] {
+            c.resize(n + PAD, 0.0);
         }
     }
 }
@@ -143,8 +140,8 @@ pub(super) fn pair_forces(
 ) -> (Vec3, Vec3, f32) {
     match isa {
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: as in `candidates`; every id in `list` indexes `pk` (the search built it from
-        // ranges of the same particles), which `avx2::pair_forces` asserts once per call.
+        // SAFETY: `Avx2` is only chosen when the CPU has AVX2 and FMA (`PairIsa::detect`); the
+        // loads stay in `pk` (`avx2::pair_forces` clamps the ids, and `i` is bounds-checked).
         PairIsa::Avx2 => unsafe { avx2::pair_forces(pk, i, list, k) },
         _ => pair_forces_scalar(pk, i, list, k),
     }
@@ -319,11 +316,10 @@ mod avx2 {
         list: &[u32],
         k: &PairConsts,
     ) -> (Vec3, Vec3, f32) {
-        assert!(
-            list.iter().all(|&j| (j as usize) < pk.len()),
-            "neighbour id out of range"
-        );
         let me = pk[i];
+        // Ids are clamped into `pk` (a no-op for the lists the search builds, which index it), so
+        // no load can leave the array whatever `list` holds.
+        let last = pk.len() as u32 - 1;
         let base = pk.as_ptr() as *const f32;
         let set = _mm256_set1_ps;
         let (xix, xiy, xiz) = (set(me.x.x), set(me.x.y), set(me.x.z));
@@ -339,7 +335,9 @@ mod avx2 {
         for group in list.chunks(8) {
             // The tail is padded with the particle itself, which adds exactly zero (r = 0 and
             // v_ij = 0).
-            idx[..group.len()].copy_from_slice(group);
+            for (d, &j) in idx.iter_mut().zip(group) {
+                *d = j.min(last);
+            }
             idx[group.len()..].fill(i as u32);
             let rows = [
                 _mm256_load_ps(base.add(8 * idx[0] as usize)),

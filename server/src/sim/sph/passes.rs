@@ -46,18 +46,21 @@ impl SphWind {
                 d.v = vel[o as usize];
             });
         let packed = &self.packed;
+        let c = &mut self.coords;
+        c.resize(n);
         self.positions[..n]
             .par_iter_mut()
             .with_min_len(4096)
             .zip(self.velocities[..n].par_iter_mut())
             .zip(packed.par_iter())
-            .for_each(|((x, v), p)| {
+            .zip(c.x[..n].par_iter_mut())
+            .zip(c.y[..n].par_iter_mut())
+            .zip(c.z[..n].par_iter_mut())
+            .for_each(|(((((x, v), p), cx), cy), cz)| {
                 *x = p.x;
                 *v = p.v;
+                (*cx, *cy, *cz) = (p.x.x, p.x.y, p.x.z);
             });
-        if self.isa != PairIsa::Scalar {
-            self.coords.fill(&self.positions[..n]);
-        }
         // After the permutation a range of `sorted` is a range of particles.
         for (i, s) in self.grid.sorted.iter_mut().enumerate() {
             *s = i as u32;
@@ -83,6 +86,7 @@ impl SphWind {
         let rho0 = self.rest_density;
         let b = rho0 * self.params.sound_speed_m_s.powi(2) / self.params.exponent;
         let gamma = self.params.exponent;
+        let gamma_int = (gamma.fract() == 0.0 && gamma <= 16.0).then_some(gamma as i32);
         let pos = &self.positions;
         let coords = &self.coords;
         let isa = self.isa;
@@ -107,8 +111,9 @@ impl SphWind {
             .par_iter_mut()
             .zip(self.densities[..n].par_chunks_mut(CHUNK))
             .zip(self.pressure_terms[..n].par_chunks_mut(CHUNK))
+            .zip(self.packed[..n].par_chunks_mut(CHUNK))
             .enumerate()
-            .for_each(|(ci, ((ch, rho), pt))| {
+            .for_each(|(ci, (((ch, rho), pt), pk))| {
                 ch.nbr_start.clear();
                 ch.sen_start.clear();
                 ch.sen.clear();
@@ -144,23 +149,19 @@ impl SphWind {
                     let r = m * k.poly6_alpha1 * sum_w + rho0 * sum_s;
                     let p = if gamma == 1.0 {
                         b * (r / rho0 - 1.0)
+                    } else if let Some(g) = gamma_int {
+                        // Tait's gamma = 7 (the block benchmark): a few multiplications, not libm.
+                        b * ((r / rho0).powi(g) - 1.0)
                     } else {
                         b * ((r / rho0).powf(gamma) - 1.0)
                     };
                     rho[li] = r;
                     pt[li] = p.max(0.0) / (r * r);
+                    pk[li].rho = rho[li];
+                    pk[li].pt = pt[li];
                 }
                 ch.nbr_start.push(len as u32);
                 ch.sen_start.push(ch.sen.len() as u32);
-            });
-        let (rho, pt) = (&self.densities, &self.pressure_terms);
-        self.packed
-            .par_iter_mut()
-            .with_min_len(4096)
-            .enumerate()
-            .for_each(|(i, p)| {
-                p.rho = rho[i];
-                p.pt = pt[i];
             });
     }
 
