@@ -44,6 +44,9 @@ struct SphTally {
     active: u64,
     pairs: u64,
     sph_s: f64,
+    /// Seconds in the sub-step passes: grid build and permutation, search with density, forces,
+    /// integration; the rest of `sph_s` is the emitter, retirement, far wake and bookkeeping.
+    phase_s: [f64; 4],
     crossings: u64,
 }
 
@@ -85,6 +88,13 @@ pub fn run(a: StepArgs) -> anyhow::Result<()> {
             sph.active += st.active as u64;
             sph.pairs += st.neighbour_pairs + st.sensor_pairs;
             sph.sph_s += st.total_s;
+            for (a, t) in
+                sph.phase_s
+                    .iter_mut()
+                    .zip([st.sort_s, st.search_s, st.forces_s, st.integrate_s])
+            {
+                *a += t;
+            }
             sph.crossings += st.crossings;
         }
         for (v, t) in per_stage.iter_mut().zip(&world.stage_timings().last_ns) {
@@ -120,6 +130,11 @@ pub fn run(a: StepArgs) -> anyhow::Result<()> {
             "interactions_per_s": sph.pairs as f64 / sph.sph_s.max(1e-9),
             "interactions_per_step": sph.pairs as f64 / ns,
             "sph_ms_per_step": 1e3 * sph.sph_s / ns, "crossings": sph.crossings,
+            "phase_ms_per_step": {
+                "sort": 1e3 * sph.phase_s[0] / ns, "search": 1e3 * sph.phase_s[1] / ns,
+                "forces": 1e3 * sph.phase_s[2] / ns, "integrate": 1e3 * sph.phase_s[3] / ns,
+                "other": 1e3 * (sph.sph_s - sph.phase_s.iter().sum::<f64>()) / ns,
+            },
         })
     });
     if a.json {
@@ -165,6 +180,16 @@ pub fn run(a: StepArgs) -> anyhow::Result<()> {
             sph.pairs as f64 / sph.sph_s.max(1e-9) / 1e6,
             sph.pairs as f64 / ns,
             sph.crossings
+        );
+        let ms = |t: f64| 1e3 * t / ns;
+        println!(
+            "  SPH ms per step {:.3}: grid and permutation {:.3}, search with density {:.3}, forces {:.3}, integration {:.3}, emitter, retirement, far wake and sums {:.3}",
+            ms(sph.sph_s),
+            ms(sph.phase_s[0]),
+            ms(sph.phase_s[1]),
+            ms(sph.phase_s[2]),
+            ms(sph.phase_s[3]),
+            ms(sph.sph_s - sph.phase_s.iter().sum::<f64>())
         );
     }
     println!(
