@@ -284,6 +284,33 @@ impl NeighbourGrid {
     }
 }
 
+impl NeighbourGrid {
+    /// A key for the ranges [`NeighbourGrid::for_each_range_stencil`] visits around `p`: two
+    /// points with the same key visit the same ranges in the same order, so a caller walking
+    /// points in cell order can reuse them (with cells of h, the eight or so points of a cell
+    /// share one key). `None` when the stencil has more than one row extent or `p` lies where the
+    /// query may return early; such points are not cached.
+    #[inline]
+    pub fn stencil_key(&self, p: Vec3, stencil: &Stencil) -> Option<[i32; 4]> {
+        if self.sorted.is_empty() || stencil.halves.len() != 1 {
+            return None;
+        }
+        let [nx, ny, nz] = self.dims;
+        let q = (p - self.origin) * (1.0 / self.cell_m);
+        let n = Vec3::new(nx as f32, ny as f32, nz as f32);
+        if !(q.cmpge(Vec3::ZERO).all() && q.cmplt(n).all()) {
+            return None;
+        }
+        let half = stencil.halves[0];
+        Some([
+            floor_i(q.y),
+            floor_i(q.z),
+            floor_i(q.x - half).max(0),
+            floor_i(q.x + half).min(nx as i32 - 1),
+        ])
+    }
+}
+
 /// floor as an integer without a call into libm (x86-64 without SSE4.1 has no floor instruction);
 /// saturates far outside the i32 range, which only widens a query's clamped span.
 #[inline(always)]

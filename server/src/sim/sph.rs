@@ -24,7 +24,7 @@ use glam::Vec3;
 use super::akinci::SensorSet;
 use super::grid::{NeighbourGrid, Stencil};
 use super::kernels::Kernels;
-use super::sph_pairs::{Coords, Packed, PairIsa};
+use super::sph_pairs::{Coords, Packed, PairIsa, RangeCache};
 use super::wind::AmbientWind;
 
 mod emitter;
@@ -74,6 +74,8 @@ struct Chunk {
     nbr: Vec<u32>,
     sen_start: Vec<u32>,
     sen: Vec<u32>,
+    /// The last candidate ranges of this chunk's search.
+    ranges: RangeCache,
     /// (sensor, force of this chunk's particle on it, N), in particle order.
     sensor_forces: Vec<(u32, Vec3)>,
     /// (sensor, impulse given to it by stopped particles, N s).

@@ -73,6 +73,22 @@ pub(super) struct Coords {
 
 pub(super) const PAD: usize = 8;
 
+/// The candidate ranges of the last particle searched and their [`NeighbourGrid::stencil_key`]:
+/// the next particle of the same cell (they come in cell order) reuses them.
+#[derive(Debug, Default)]
+pub(super) struct RangeCache {
+    key: Option<[i32; 4]>,
+    ranges: Vec<(u32, u32)>,
+}
+
+impl RangeCache {
+    /// Forgets the ranges (the grid was rebuilt).
+    pub fn clear(&mut self) {
+        self.key = None;
+        self.ranges.clear();
+    }
+}
+
 impl Coords {
     /// Room for `n` particles and the padding (the caller fills `..n`).
     pub fn resize(&mut self, n: usize) {
@@ -97,13 +113,15 @@ pub(super) fn neighbours(
     h2: f32,
     nbr: &mut Vec<u32>,
     len: &mut usize,
+    cache: &mut RangeCache,
 ) -> f32 {
     match isa {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `Avx2` is only chosen when the CPU has AVX2 and FMA (`PairIsa::detect`); the
         // coordinates hold every particle of `grid` plus `PAD` entries.
-        PairIsa::Avx2 => unsafe { avx2::neighbours(grid, stencil, c, xi, h2, nbr, len) },
+        PairIsa::Avx2 => unsafe { avx2::neighbours(grid, stencil, c, xi, h2, nbr, len, cache) },
         _ => {
+            let _ = cache;
             let mut sum_w = 0.0f32;
             let mut n = *len;
             grid.for_each_range_stencil(xi, stencil, |s, e| {
@@ -181,7 +199,7 @@ fn pair_forces_scalar(pk: &[Packed], i: usize, list: &[u32], k: &PairConsts) -> 
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
-    use super::{Coords, NeighbourGrid, Packed, PairConsts, Stencil, PAD};
+    use super::{Coords, NeighbourGrid, Packed, PairConsts, RangeCache, Stencil, PAD};
     use core::arch::x86_64::*;
     use glam::Vec3;
 
@@ -220,7 +238,7 @@ mod avx2 {
     }
 
     #[target_feature(enable = "avx2,fma")]
-    #[allow(unused_unsafe)]
+    #[allow(clippy::too_many_arguments)]
     pub unsafe fn neighbours(
         grid: &NeighbourGrid,
         stencil: &Stencil,
@@ -229,11 +247,19 @@ mod avx2 {
         h2: f32,
         nbr: &mut Vec<u32>,
         len: &mut usize,
+        cache: &mut RangeCache,
     ) -> f32 {
         assert!(
             c.x.len() >= grid.len() + PAD && c.y.len() == c.x.len() && c.z.len() == c.x.len(),
             "coordinates must cover the grid's particles and the padding"
         );
+        let key = grid.stencil_key(xi, stencil);
+        if key.is_none() || key != cache.key {
+            cache.ranges.clear();
+            let r = &mut cache.ranges;
+            grid.for_each_range_stencil(xi, stencil, |s, e| r.push((s as u32, e as u32)));
+            cache.key = key;
+        }
         let (px, py, pz) = (c.x.as_ptr(), c.y.as_ptr(), c.z.as_ptr());
         let (xx, xy, xz) = (
             _mm256_set1_ps(xi.x),
@@ -244,7 +270,8 @@ mod avx2 {
         let lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
         let mut acc = _mm256_setzero_ps();
         let mut n = *len;
-        grid.for_each_range_stencil(xi, stencil, |s, e| unsafe {
+        for &(s, e) in &cache.ranges {
+            let (s, e) = (s as usize, e as usize);
             if nbr.len() < n + (e - s) + PAD {
                 nbr.resize(n + (e - s) + PAD + 1024, 0);
             }
@@ -273,7 +300,7 @@ mod avx2 {
                 n += mask.count_ones() as usize;
                 j += 8;
             }
-        });
+        }
         *len = n;
         hsum(acc)
     }

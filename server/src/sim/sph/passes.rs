@@ -115,6 +115,7 @@ impl SphWind {
             .enumerate()
             .for_each(|(ci, (((ch, rho), pt), pk))| {
                 ch.nbr_start.clear();
+                ch.ranges.clear();
                 ch.sen_start.clear();
                 ch.sen.clear();
                 let mut len = 0usize;
@@ -133,6 +134,7 @@ impl SphWind {
                         h2,
                         &mut ch.nbr,
                         &mut len,
+                        &mut ch.ranges,
                     );
                     ch.sen_start.push(ch.sen.len() as u32);
                     let sen = &mut ch.sen;
