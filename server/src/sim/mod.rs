@@ -8,7 +8,8 @@
 //!   also the tails).
 //! - [`kite`]: rigid kites, their sensors and bridle (thesis ch. 6); [`kite_tail`]: their tails.
 //! - [`aero_table`]: coefficient-table aerodynamics (Okamoto 2009).
-//! - [`sph`], [`kernels`], [`grid`], [`akinci`]: SPH wind and its one-layer sensor coupling (ch. 5).
+//! - [`sph`], [`kernels`], [`grid`], [`akinci`]: SPH wind and its one-layer sensor coupling (ch. 5);
+//!   [`sph_pairs`]: its two pair loops, scalar and SIMD.
 //! - [`wind`]: ambient wind: profile with height, seeded gusts.
 //! - [`scene`]: TOML scene files into a [`World`].
 //! - [`quarantine`]: non-finite state contained per kite.

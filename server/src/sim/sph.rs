@@ -14,8 +14,10 @@
 //!    `integrate` with the swept distance check against the sensor sheet (5.2).
 //!
 //! The preset and its match to air's magnitude: [`params`]; the emitter, the region and the far
-//! wake (thesis 7.2): `emitter`; the four passes of a sub-step: `passes`; their pair loops:
-//! [`super::sph_pairs`].
+//! wake (thesis 7.2): `emitter`; the four passes of a sub-step: `passes`; their two pair loops,
+//! 8-wide with AVX2 and FMA where the CPU has them (chosen at run time, [`SphWind::isa`]):
+//! [`super::sph_pairs`]. Where the time goes, `kitefest bench step` (SPH phase times) and
+//! `kitefest bench sph-block`.
 
 use std::time::Instant;
 
