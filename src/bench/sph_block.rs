@@ -10,6 +10,7 @@ use std::time::Instant;
 use glam::Vec3;
 use kitefest_server::sim::akinci::SensorSet;
 use kitefest_server::sim::sph::{SphParams, SphWind};
+use kitefest_server::sim::sph_pairs::PairIsa;
 use kitefest_server::sim::wind::{AmbientWind, WindParams};
 use serde_json::json;
 
@@ -41,10 +42,33 @@ pub struct SphBlockArgs {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// Instruction set of the pair loops: the widest this CPU runs, or one forced (to compare).
+    #[arg(long, value_enum, default_value_t = Isa::Auto)]
+    pub isa: Isa,
     /// Repeat the block at 5 000, 10 000, 20 000, 30 000, 50 000 and 100 000 particles
     /// (`--steps` each) and print a table.
     #[arg(long)]
     pub scaling: bool,
+}
+
+/// `--isa`.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Isa {
+    Auto,
+    Scalar,
+    Avx2,
+    Avx512,
+}
+
+impl Isa {
+    fn pair_isa(self) -> PairIsa {
+        match self {
+            Isa::Auto => PairIsa::detect(),
+            Isa::Scalar => PairIsa::Scalar,
+            Isa::Avx2 => PairIsa::Avx2,
+            Isa::Avx512 => PairIsa::Avx512,
+        }
+    }
 }
 
 /// Block dimensions (nx, ny, nz) with nx = nz = 2 ny - 1 + k holding about `n` particles.
@@ -98,6 +122,7 @@ fn measure(a: &SphBlockArgs, particles: usize) -> Measured {
     };
     let mut fluid = SphWind::new(params, 1);
     fluid.open = false;
+    fluid.isa = a.isa.pair_isa();
     fluid.gravity = Vec3::new(0.0, -9.81, 0.0);
     fluid.fixed_substeps = Some(1);
     let mut block = Vec::with_capacity(nx * ny * nz);
@@ -189,7 +214,13 @@ pub fn run(a: SphBlockArgs) -> anyhow::Result<()> {
         a.stiffness > 0.0 && a.exponent >= 1.0 && a.dt_s > 0.0,
         "--stiffness > 0, --exponent >= 1, --dt-s > 0"
     );
+    anyhow::ensure!(
+        a.isa.pair_isa().available(),
+        "--isa {:?}: this CPU lacks the instructions",
+        a.isa
+    );
     let threads = rayon::current_num_threads();
+    let isa = a.isa.pair_isa();
     if a.scaling {
         let rows: Vec<Measured> = [5_000, 10_000, 20_000, 30_000, 50_000, 100_000]
             .iter()
@@ -214,7 +245,7 @@ pub fn run(a: SphBlockArgs) -> anyhow::Result<()> {
             return Ok(());
         }
         println!(
-            "sph-block scaling: {} steps of {} s each, {threads} threads",
+            "sph-block scaling: {} steps of {} s each, {threads} threads, pair loops {isa:?}",
             a.steps, a.dt_s
         );
         println!(
@@ -243,6 +274,7 @@ pub fn run(a: SphBlockArgs) -> anyhow::Result<()> {
             json!({
                 "particles": m.particles, "walls": m.walls, "steps": a.steps, "dt_s": a.dt_s,
                 "stiffness": a.stiffness, "exponent": a.exponent, "threads": threads,
+                "isa": format!("{isa:?}"),
                 "ms_per_step": m.ms_per_step, "cpu_ms_per_step": m.cpu_ms_per_step,
                 "sort_share": m.sort_share, "search_share": m.search_share,
                 "forces_share": m.forces_share, "integrate_share": m.integrate_share,
@@ -254,7 +286,7 @@ pub fn run(a: SphBlockArgs) -> anyhow::Result<()> {
         );
     } else {
         println!(
-            "sph-block: {} particles in a box of {} wall particles, {} steps of {} s, {threads} threads",
+            "sph-block: {} particles in a box of {} wall particles, {} steps of {} s, {threads} threads, pair loops {isa:?}",
             m.particles, m.walls, a.steps, a.dt_s
         );
         println!(

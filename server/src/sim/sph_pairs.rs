@@ -1,7 +1,8 @@
 //! The two pair loops of the SPH wind step (thesis 5.1): the candidate test with the density
 //! (eq. 5.4) and the pair forces (pressure 5.5 in its symmetric form, Monaghan's artificial
 //! viscosity, viscosity 5.6), each as a scalar loop and, on x86-64 with AVX2 and FMA, as an
-//! 8-wide loop chosen at run time ([`PairIsa::detect`]).
+//! 8-wide loop chosen at run time ([`PairIsa::detect`]); with AVX-512F the candidate test runs
+//! 16 wide.
 //!
 //! After the counting sort the particle arrays are in cell order, so a stencil row of cells is a
 //! contiguous run of particles: [`neighbours`] tests eight of them per instruction from the
@@ -37,6 +38,8 @@ pub enum PairIsa {
     Scalar,
     /// AVX2 with FMA, 8 lanes of f32.
     Avx2,
+    /// AVX-512F for the candidate test (16 lanes, a native compress); the pair forces as `Avx2`.
+    Avx512,
 }
 
 impl PairIsa {
@@ -44,9 +47,25 @@ impl PairIsa {
     pub fn detect() -> Self {
         #[cfg(target_arch = "x86_64")]
         if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
+            if is_x86_feature_detected!("avx512f") {
+                return Self::Avx512;
+            }
             return Self::Avx2;
         }
         Self::Scalar
+    }
+
+    /// Whether this CPU runs `self`.
+    pub fn available(self) -> bool {
+        match self {
+            Self::Scalar => true,
+            #[cfg(target_arch = "x86_64")]
+            Self::Avx2 => is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma"),
+            #[cfg(target_arch = "x86_64")]
+            Self::Avx512 => Self::Avx2.available() && is_x86_feature_detected!("avx512f"),
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => false,
+        }
     }
 }
 
@@ -120,6 +139,10 @@ pub(super) fn neighbours(
         // SAFETY: `Avx2` is only chosen when the CPU has AVX2 and FMA (`PairIsa::detect`); the
         // coordinates hold every particle of `grid` plus `PAD` entries.
         PairIsa::Avx2 => unsafe { avx2::neighbours(grid, stencil, c, xi, h2, nbr, len, cache) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `Avx512` is only chosen when the CPU has AVX-512F (`PairIsa::detect`, or a
+        // caller that checked `available`); loads are masked to the ranges.
+        PairIsa::Avx512 => unsafe { avx512::neighbours(grid, stencil, c, xi, h2, nbr, len, cache) },
         _ => {
             let _ = cache;
             let mut sum_w = 0.0f32;
@@ -160,7 +183,7 @@ pub(super) fn pair_forces(
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `Avx2` is only chosen when the CPU has AVX2 and FMA (`PairIsa::detect`); the
         // loads stay in `pk` (`avx2::pair_forces` clamps the ids, and `i` is bounds-checked).
-        PairIsa::Avx2 => unsafe { avx2::pair_forces(pk, i, list, k) },
+        PairIsa::Avx2 | PairIsa::Avx512 => unsafe { avx2::pair_forces(pk, i, list, k) },
         _ => pair_forces_scalar(pk, i, list, k),
     }
 }
@@ -420,5 +443,78 @@ mod avx2 {
             Vec3::new(hsum(wx), hsum(wy), hsum(wz)),
             hmax(max_app),
         )
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use super::{Coords, NeighbourGrid, RangeCache, Stencil};
+    use core::arch::x86_64::*;
+    use glam::Vec3;
+
+    /// As `avx2::neighbours`, 16 candidates at a time: a row of cells of h holds about 24, two
+    /// passes rather than three.
+    #[target_feature(enable = "avx512f")]
+    #[allow(clippy::too_many_arguments)]
+    pub unsafe fn neighbours(
+        grid: &NeighbourGrid,
+        stencil: &Stencil,
+        c: &Coords,
+        xi: Vec3,
+        h2: f32,
+        nbr: &mut Vec<u32>,
+        len: &mut usize,
+        cache: &mut RangeCache,
+    ) -> f32 {
+        assert!(
+            c.x.len() >= grid.len() && c.y.len() == c.x.len() && c.z.len() == c.x.len(),
+            "coordinates must cover the grid's particles"
+        );
+        let key = grid.stencil_key(xi, stencil);
+        if key.is_none() || key != cache.key {
+            cache.ranges.clear();
+            let r = &mut cache.ranges;
+            grid.for_each_range_stencil(xi, stencil, |s, e| r.push((s as u32, e as u32)));
+            cache.key = key;
+        }
+        let (px, py, pz) = (c.x.as_ptr(), c.y.as_ptr(), c.z.as_ptr());
+        let (xx, xy, xz) = (
+            _mm512_set1_ps(xi.x),
+            _mm512_set1_ps(xi.y),
+            _mm512_set1_ps(xi.z),
+        );
+        let h2v = _mm512_set1_ps(h2);
+        let lanes = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+        let mut acc = _mm512_setzero_ps();
+        let mut n = *len;
+        for &(s, e) in &cache.ranges {
+            let (s, e) = (s as usize, e as usize);
+            if nbr.len() < n + (e - s) + 16 {
+                nbr.resize(n + (e - s) + 16 + 1024, 0);
+            }
+            let out = nbr.as_mut_ptr();
+            let mut j = s;
+            while j < e {
+                let rem = e - j;
+                // Lanes past `e` are neither loaded nor kept.
+                let live: __mmask16 = if rem >= 16 { 0xffff } else { (1u16 << rem) - 1 };
+                let dx = _mm512_sub_ps(xx, _mm512_maskz_loadu_ps(live, px.add(j)));
+                let dy = _mm512_sub_ps(xy, _mm512_maskz_loadu_ps(live, py.add(j)));
+                let dz = _mm512_sub_ps(xz, _mm512_maskz_loadu_ps(live, pz.add(j)));
+                let r2 = _mm512_fmadd_ps(dx, dx, _mm512_fmadd_ps(dy, dy, _mm512_mul_ps(dz, dz)));
+                let inside = _mm512_mask_cmp_ps_mask(live, r2, h2v, _CMP_LT_OQ);
+                let q = _mm512_maskz_sub_ps(inside, h2v, r2);
+                acc = _mm512_fmadd_ps(_mm512_mul_ps(q, q), q, acc);
+                let ids = _mm512_add_epi32(_mm512_set1_epi32(j as i32), lanes);
+                _mm512_storeu_si512(
+                    out.add(n) as *mut __m512i,
+                    _mm512_maskz_compress_epi32(inside, ids),
+                );
+                n += inside.count_ones() as usize;
+                j += 16;
+            }
+        }
+        *len = n;
+        _mm512_reduce_add_ps(acc)
     }
 }
