@@ -19,6 +19,9 @@ use rayon::prelude::*;
 /// stray point far away cannot make the grid eat memory.
 const MAX_CELLS: usize = 1 << 22;
 
+/// Cells per parallel block of the grid's clear and prefix sum.
+const PREFIX_BLOCK: usize = 1 << 16;
+
 /// Distinct row extents a [`Stencil`] may have (a radius of 4 cells has 10).
 const MAX_HALVES: usize = 16;
 
@@ -109,13 +112,44 @@ impl NeighbourGrid {
         // Counting sort: histogram, inclusive prefix sum (the end of each cell), then a scatter in
         // reverse id order that moves each cell's end down to its start: stable (increasing id
         // within a cell) with no cursor array to copy.
-        self.cell_start.clear();
-        self.cell_start.resize(ncells + 1, 0);
+        // Grids of millions of cells (a wide wake all in SPH) spend their time here, on the cells:
+        // clear them and sum them in parallel blocks (integer sums, so the same for any thread
+        // count).
+        if self.cell_start.len() < ncells + 1 {
+            self.cell_start.resize(ncells + 1, 0);
+        }
+        self.cell_start.truncate(ncells + 1);
+        self.cell_start
+            .par_chunks_mut(PREFIX_BLOCK)
+            .for_each(|b| b.fill(0));
         for &c in &self.cell_of {
             self.cell_start[c as usize] += 1;
         }
-        for c in 1..ncells {
-            self.cell_start[c] += self.cell_start[c - 1];
+        if ncells > 2 * PREFIX_BLOCK {
+            let totals: Vec<u32> = self.cell_start[..ncells]
+                .par_chunks(PREFIX_BLOCK)
+                .map(|b| b.iter().sum())
+                .collect();
+            let mut offsets = Vec::with_capacity(totals.len());
+            let mut sum = 0u32;
+            for t in totals {
+                offsets.push(sum);
+                sum += t;
+            }
+            self.cell_start[..ncells]
+                .par_chunks_mut(PREFIX_BLOCK)
+                .zip(offsets.par_iter())
+                .for_each(|(b, &o)| {
+                    let mut acc = o;
+                    for x in b {
+                        acc += *x;
+                        *x = acc;
+                    }
+                });
+        } else {
+            for c in 1..ncells {
+                self.cell_start[c] += self.cell_start[c - 1];
+            }
         }
         self.cell_start[ncells] = positions.len() as u32;
         self.sorted.resize(positions.len(), 0);
@@ -381,6 +415,36 @@ mod tests {
                 total += found.len();
             }
             assert!(total > pts.len(), "the cloud must have neighbours to find");
+        }
+    }
+
+    /// A grid of more cells than two prefix blocks takes the parallel clear and prefix sum: every
+    /// point is still in its cell's range and found by a query.
+    #[test]
+    fn a_grid_of_many_cells_sorts_every_point_into_its_cell() {
+        let pts = cloud(3000, 5);
+        let mut g = NeighbourGrid::new();
+        g.build(&pts, 0.01);
+        let ncells = g.dims.iter().product::<usize>();
+        assert!(ncells > 2 * PREFIX_BLOCK, "only {ncells} cells");
+        assert!(g.cell_start.windows(2).all(|w| w[0] <= w[1]));
+        assert_eq!(g.cell_start[ncells] as usize, pts.len());
+        let mut seen = vec![false; pts.len()];
+        for c in 0..ncells {
+            for &id in &g.sorted[g.cell_start[c] as usize..g.cell_start[c + 1] as usize] {
+                let q = (pts[id as usize] - g.origin) / g.cell_m;
+                let [nx, ny, _] = g.dims;
+                let own = (q.x as usize).min(nx - 1)
+                    + nx * ((q.y as usize).min(ny - 1) + ny * (q.z as usize).min(g.dims[2] - 1));
+                assert_eq!(own, c, "point {id} listed in cell {c}, lies in {own}");
+                seen[id as usize] = true;
+            }
+        }
+        assert!(seen.iter().all(|&s| s), "some point is in no cell");
+        let st = Stencil::new(0.03, g.cell_m);
+        for q in pts.iter().step_by(7).copied() {
+            let [found, brute] = both(&g, &pts, &st, q, 0.03);
+            assert_eq!(found, brute, "query {q}");
         }
     }
 
