@@ -78,13 +78,16 @@ pub unsafe fn neighbours(
         }
         let out = nbr.as_mut_ptr();
         let mut j = s;
+        // The candidates' ids, lane by lane, and the end of the range to mask them against.
+        let mut ids = _mm256_add_epi32(_mm256_set1_epi32(s as i32), lanes);
+        let (end, eight) = (_mm256_set1_epi32(e as i32), _mm256_set1_epi32(8));
         while j < e {
             let dx = _mm256_sub_ps(xx, _mm256_loadu_ps(px.add(j)));
             let dy = _mm256_sub_ps(xy, _mm256_loadu_ps(py.add(j)));
             let dz = _mm256_sub_ps(xz, _mm256_loadu_ps(pz.add(j)));
             let r2 = _mm256_fmadd_ps(dx, dx, _mm256_fmadd_ps(dy, dy, _mm256_mul_ps(dz, dz)));
             // Lanes past `e` (the next row's particles or the padding) are masked out.
-            let live = _mm256_cmpgt_epi32(_mm256_set1_epi32((e - j) as i32), lanes);
+            let live = _mm256_cmpgt_epi32(end, ids);
             let inside = _mm256_and_ps(
                 _mm256_cmp_ps(r2, h2v, _CMP_LT_OQ),
                 _mm256_castsi256_ps(live),
@@ -93,12 +96,12 @@ pub unsafe fn neighbours(
             acc = _mm256_fmadd_ps(_mm256_mul_ps(q, q), q, acc);
             let mask = _mm256_movemask_ps(inside) as usize;
             let perm = _mm256_loadu_si256(COMPRESS[mask].as_ptr() as *const __m256i);
-            let ids = _mm256_add_epi32(_mm256_set1_epi32(j as i32), lanes);
             _mm256_storeu_si256(
                 out.add(n) as *mut __m256i,
                 _mm256_permutevar8x32_epi32(ids, perm),
             );
             n += mask.count_ones() as usize;
+            ids = _mm256_add_epi32(ids, eight);
             j += 8;
         }
     }
