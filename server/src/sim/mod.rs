@@ -4,11 +4,12 @@
 //! One concept per file, named after its paper or thesis section:
 //! - [`world`]: [`World`] and its `step`, the stages of a tick in order.
 //! - [`line`]: the kite line, shared by its three methods: [`string_csm`] (Chain Shape Matching,
-//!   thesis ch. 4), [`string_xpbd`] (XPBD, Macklin 2016) and [`mass_spring`] (explicit springs;
+//!   thesis ch. 4; its strain limiting in [`strain_limit_direct`]), [`string_xpbd`] (XPBD, Macklin 2016) and [`mass_spring`] (explicit springs;
 //!   also the tails).
 //! - [`kite`]: rigid kites, their sensors and bridle (thesis ch. 6); [`kite_tail`]: their tails.
 //! - [`aero_table`]: coefficient-table aerodynamics (Okamoto 2009).
-//! - [`sph`], [`kernels`], [`grid`], [`akinci`]: SPH wind and its one-layer sensor coupling (ch. 5).
+//! - [`sph`], [`kernels`], [`grid`], [`akinci`]: SPH wind and its one-layer sensor coupling (ch. 5);
+//!   [`sph_pairs`]: its two pair loops, scalar and SIMD.
 //! - [`wind`]: ambient wind: profile with height, seeded gusts.
 //! - [`scene`]: TOML scene files into a [`World`].
 //! - [`quarantine`]: non-finite state contained per kite.
@@ -28,6 +29,7 @@ pub mod quarantine;
 pub mod reference;
 pub mod scene;
 pub mod sph;
+pub mod sph_pairs;
 pub mod strain_limit_direct;
 pub mod string_csm;
 pub mod string_xpbd;

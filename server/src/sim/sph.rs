@@ -13,179 +13,30 @@
 //!    5.5, viscosity 5.6, sensor pressure and friction 5.15-5.21) over the stored lists ->
 //!    `integrate` with the swept distance check against the sensor sheet (5.2).
 //!
-//! ## Air's magnitude (why the thesis' table 7.3 is not used as it stands)
-//! Table 7.3 gives a rest density of 1000 kg/m^3 and 0.001 kg particles: a liquid. The thesis'
-//! emitter (200 particles a step at 8 m/s over about a square metre) makes a stream of a few
-//! kg/m^3, far below that rest density, so `p = k (rho - rho_0)` would be a strong suction
-//! everywhere (or, clamped, zero). We keep the thesis' emitter (200 particles a step at 8 m/s and
-//! 1/60 s, at most 30 000 alive) and match the *mass* to air instead: the emitter lays particles
-//! on a lattice of spacing `d`, each of mass `rho_air d^3`, so the stream's density and momentum
-//! flux are air's (1.21 kg/m^3, rho v^2) and forces on the sensors come out in air's magnitude
-//! without any force scale. The rest density rho_0 is the Poly6 density of that lattice, so the
-//! undisturbed stream is at zero gauge pressure.
-//!
-//! Pressure is `p = B ((rho / rho_0)^gamma - 1)`, clamped at zero (the stream is a free jet in
-//! ambient air: suction would make it contract like a liquid with surface tension). For the wind,
-//! gamma = 1 and B = rho_0 c^2, i.e. the thesis' `k (rho - rho_0)` with k = c^2. The sound speed c
-//! is artificial (WCSPH): at Mach v/c = 0.5 the stagnation pressure is off by M^2/4 = 6 %, and
-//! the step stays affordable.
-//!
-//! Gravity does not act on the wind: in the atmosphere it is balanced by the ambient pressure
-//! gradient, which a finite stream cannot represent.
+//! The preset and its match to air's magnitude: [`params`]; the emitter, the region and the far
+//! wake (thesis 7.2): `emitter`; the four passes of a sub-step: `passes`; their two pair loops,
+//! 8-wide with AVX2 and FMA where the CPU has them (chosen at run time, [`SphWind::isa`]):
+//! [`super::sph_pairs`]. Where the time goes, `kitefest bench step` (SPH phase times) and
+//! `kitefest bench sph-block`.
 
 use std::time::Instant;
 
 use glam::Vec3;
-use rayon::prelude::*;
 
-use super::akinci::{crossing, Coupling, SensorSet};
+use super::akinci::SensorSet;
 use super::grid::{NeighbourGrid, Stencil};
 use super::kernels::Kernels;
+use super::sph_pairs::{Coords, Packed, PairIsa, RangeCache};
 use super::wind::AmbientWind;
+
+mod emitter;
+mod params;
+mod passes;
+
+pub use params::SphParams;
 
 /// Particles per parallel work unit; fixed so results do not depend on the thread count.
 const CHUNK: usize = 512;
-
-/// Parameters of the SPH wind. [`SphParams::thesis`] is the thesis' preset, air-matched.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct SphParams {
-    /// N_fluid, most wind particles alive at once (table 7.3: 30 000).
-    pub max_particles: usize,
-    /// d, emitter lattice spacing, m. Default: the spacing at which a square emitter of
-    /// `emitter_side_m` lays 200 particles a step at 8 m/s and 1/60 s (7.2).
-    pub spacing_m: f32,
-    /// h / d: kernel support radius over the spacing (2: about 33 neighbours).
-    pub support_over_spacing: f32,
-    /// Density of the air the stream stands for, kg/m^3; sets the particle mass rho_air d^3.
-    pub air_density_kg_m3: f32,
-    /// c, artificial sound speed, m/s; with gamma = 1 the thesis' k_press = c^2.
-    pub sound_speed_m_s: f32,
-    /// gamma of the pressure law (1: the thesis' linear law).
-    pub exponent: f32,
-    /// mu of eq. 5.6, kg/(m s) (table 7.3: 0.01).
-    pub viscosity: f32,
-    /// alpha of Monaghan's artificial viscosity between wind particles (1992). Eq. 5.6 at the
-    /// thesis' mu leaves the sound waves of WCSPH undamped: the stream heats up (particle speeds
-    /// spread by 2 m/s within a second); a bulk viscosity that acts only between approaching
-    /// particles damps them without making the wind as viscous as honey.
-    pub artificial_viscosity: f32,
-    /// sigma, wind-kite friction coefficient of 5.17/5.18 (table 7.4: 1.0; see `thesis()` for
-    /// the default).
-    pub sensor_friction: f32,
-    /// Whether the sensor pressure (5.15) pushes along the sheet's normal (true) or, as the
-    /// thesis writes it, along the line from sensor to particle (false). See `thesis()`.
-    pub sensor_pressure_along_normal: bool,
-    /// c_s in the friction's viscous factor, m/s (thesis 5.3: 90).
-    pub friction_sound_speed_m_s: f32,
-    /// Acoustic Courant number: sub-step <= cfl * h / (c + v_approach), v_approach the largest
-    /// speed at which two neighbours approach (see `SphWind::substep_count`).
-    pub cfl: f32,
-    /// Flow Courant number past the sheet: sub-step <= flow_courant * h / v_rel, v_rel the
-    /// largest speed of a wind particle relative to a sensor (see `SphWind::substep_count`).
-    pub flow_courant: f32,
-    /// Upper bound on sub-steps per step (bounds the cost of a step).
-    pub max_substeps: u32,
-    /// Side of the emitter's square, m, around the kites' cross-section.
-    pub emitter_side_m: f32,
-    /// Distance of the emitter upstream of the most upstream kite, m.
-    pub emitter_upstream_m: f32,
-    /// Depth of the inflow buffer behind the emitter plane, m: particles there move with the
-    /// ambient wind whatever the forces. Without it the emitter is a subsonic inflow that fixes
-    /// both the density and the speed: a pressure wave from the kite (sound outruns the wind
-    /// upstream) slows the newest layers, the next layer lands too close, and the pile-up feeds
-    /// itself (measured: the stream's speeds spread by 2 m/s within a second at c = 16 m/s).
-    pub inflow_buffer_m: f32,
-    /// Particles are retired beyond this distance downstream of the last kite, m.
-    pub region_downstream_m: f32,
-    /// Particles further than this downstream of the last kite, or outside the region's box
-    /// behind it, form the *far wake*: they move on at their velocity without SPH. Nothing there
-    /// can act on a kite (it is downstream); the stream is still drawn to its full length.
-    /// Infinity makes every particle SPH.
-    pub active_downstream_m: f32,
-    /// SPH particles are kept this far outside the emitter's cross-section, m; upstream of the
-    /// last kite particles beyond it are retired, behind it they join the far wake.
-    pub region_margin_m: f32,
-    /// Emitter jitter, share of the spacing (seeded).
-    pub jitter: f32,
-}
-
-impl Default for SphParams {
-    fn default() -> Self {
-        Self::thesis()
-    }
-}
-
-impl SphParams {
-    /// Table 7.3 and 7.2's emitter, with the mass matched to air (see the module doc).
-    pub fn thesis() -> Self {
-        let side = 1.6f32;
-        // 200 particles a step: side^2 * v * dt / d^3 = 200 at v = 8 m/s, dt = 1/60 s.
-        let d = (side * side * 8.0 / 60.0 / 200.0).cbrt();
-        Self {
-            max_particles: 30_000,
-            spacing_m: d,
-            support_over_spacing: 2.0,
-            air_density_kg_m3: super::AIR_DENSITY_KG_M3,
-            sound_speed_m_s: 16.0,
-            exponent: 1.0,
-            viscosity: 0.01,
-            artificial_viscosity: 0.1,
-            // Table 7.4's sigma = 1.0 is physically wrong here: at the 12 cm spacing the friction
-            // stops a layer a kernel radius thick (a real boundary layer is millimetres thick), and
-            // it made 62 % of a plate's force at 90 deg and an edge-on plate's CD 0.25 (measured,
-            // `kitefest bench aero --aero sph --alpha 0 --split --sensor-friction 1`). 0.0025
-            // gives the edge-on plate the wind tunnel's CD ~0.015.
-            sensor_friction: 0.0025,
-            // Pressure on a thin sheet acts along its normal; along sensor-particle lines (the
-            // thesis' 5.15) the sheet's edges push in its plane: 0.17 q A tangential at 10 deg.
-            sensor_pressure_along_normal: true,
-            friction_sound_speed_m_s: 90.0,
-            // Half the measured limits (docs/RESULTS.md, section 4; `SphWind::substep_count`).
-            cfl: 0.5,
-            flow_courant: 0.2,
-            max_substeps: 32,
-            emitter_side_m: side,
-            emitter_upstream_m: 1.5,
-            inflow_buffer_m: 2.0 * d,
-            // Long enough for the 2.4 s of stream that 30 000 particles are at 200 a step (7.2);
-            // at `max_particles` the furthest wake makes room (`retire`).
-            region_downstream_m: 24.0,
-            active_downstream_m: 3.0,
-            region_margin_m: 1.0,
-            jitter: 0.02,
-        }
-    }
-
-    /// h, kernel support radius, m.
-    pub fn support_m(&self) -> f32 {
-        self.spacing_m * self.support_over_spacing
-    }
-
-    /// Mass of a wind particle, kg.
-    pub fn particle_mass_kg(&self) -> f32 {
-        self.air_density_kg_m3 * self.spacing_m.powi(3)
-    }
-
-    fn validate(&self) {
-        assert!(
-            self.spacing_m > 0.0 && self.support_over_spacing >= 1.0,
-            "SPH spacing and support must be positive"
-        );
-        assert!(
-            self.sound_speed_m_s > 0.0 && self.exponent >= 1.0,
-            "SPH sound speed and exponent must be positive"
-        );
-        assert!(
-            self.cfl > 0.0
-                && self.cfl <= 1.0
-                && self.flow_courant > 0.0
-                && self.flow_courant <= 1.0
-                && self.max_substeps >= 1,
-            "SPH cfl and flow_courant in (0, 1], max_substeps >= 1"
-        );
-    }
-}
 
 /// What one step did.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -225,6 +76,8 @@ struct Chunk {
     nbr: Vec<u32>,
     sen_start: Vec<u32>,
     sen: Vec<u32>,
+    /// The last candidate ranges of this chunk's search.
+    ranges: RangeCache,
     /// (sensor, force of this chunk's particle on it, N), in particle order.
     sensor_forces: Vec<(u32, Vec3)>,
     /// (sensor, impulse given to it by stopped particles, N s).
@@ -241,17 +94,6 @@ struct Chunk {
     crossings: u64,
 }
 
-/// What the force pass reads of a neighbour, in one 32-byte record so that a neighbour costs one
-/// cache access: position, density, velocity and p / rho^2.
-#[derive(Debug, Default, Clone, Copy)]
-#[repr(C, align(32))]
-struct Packed {
-    x: Vec3,
-    rho: f32,
-    v: Vec3,
-    pt: f32,
-}
-
 /// The SPH wind, struct of arrays.
 pub struct SphWind {
     pub params: SphParams,
@@ -265,6 +107,9 @@ pub struct SphWind {
     pub fixed_substeps: Option<u32>,
     /// When false, nothing is emitted or retired (a closed box of fluid).
     pub open: bool,
+    /// Instruction set of the pair loops ([`PairIsa::detect`] by default; `Scalar` forces the
+    /// portable path, whose results differ from the SIMD one by float rounding).
+    pub isa: PairIsa,
     /// Particles: the SPH ones first (`..n_active`), then the far wake.
     positions: Vec<Vec3>,
     velocities: Vec<Vec3>,
@@ -274,6 +119,8 @@ pub struct SphWind {
     pressure_terms: Vec<f32>,
     accels: Vec<Vec3>,
     packed: Vec<Packed>,
+    /// Cell-ordered SPH positions as struct of arrays (the SIMD candidate test).
+    coords: Coords,
     scratch: Vec<Vec3>,
     scratch_b: Vec<Vec3>,
     grid: NeighbourGrid,
@@ -329,6 +176,7 @@ impl SphWind {
             gravity: Vec3::ZERO,
             fixed_substeps: None,
             open: true,
+            isa: PairIsa::detect(),
             positions: Vec::new(),
             velocities: Vec::new(),
             n_active: 0,
@@ -336,6 +184,7 @@ impl SphWind {
             pressure_terms: Vec::new(),
             accels: Vec::new(),
             packed: Vec::new(),
+            coords: Coords::default(),
             scratch: Vec::new(),
             scratch_b: Vec::new(),
             grid: NeighbourGrid::new(),
@@ -457,10 +306,7 @@ impl SphWind {
         if self.open {
             stats.retired = self.retire(dt_s, ambient, time_s);
             stats.emitted = self.emit(dt_s, ambient, time_s);
-            if let Some(r) = self.region(ambient) {
-                let v = ambient.velocity_at(r.emitter_centre(), time_s);
-                self.inflow = Some((r.u, r.s_emit + self.params.inflow_buffer_m, v));
-            }
+            self.inflow = self.inflow_buffer(ambient, time_s);
         }
         self.partition_active(ambient);
         stats.active = self.n_active;
@@ -508,13 +354,7 @@ impl SphWind {
             self.last_max_approach = used.iter().map(|c| c.max_approach).fold(0.0, f32::max);
             self.last_max_sensor_rel = used.iter().map(|c| c.max_sensor_rel).fold(0.0, f32::max);
         }
-        // The far wake moves on ballistically.
-        for (x, v) in self.positions[self.n_active..]
-            .iter_mut()
-            .zip(&self.velocities[self.n_active..])
-        {
-            *x += *v * dt_s;
-        }
+        self.advance_far_wake(dt_s);
         for (f, a) in sensors.forces.iter_mut().zip(&self.sensor_acc) {
             *f = Vec3::new(a[0] as f32, a[1] as f32, a[2] as f32);
         }
@@ -583,625 +423,5 @@ impl SphWind {
             self.sensor_n0.push(sensors.normal_at(k, t0));
             self.sensor_n1.push(sensors.normal_at(k, t1));
         }
-    }
-
-    /// Counting sort into cells and permutation of the particle arrays into cell order.
-    fn sort(&mut self) {
-        let h = self.kernels.h_m;
-        // Cells of h/2: the trimmed row ranges then hold about 2.5 times the neighbours, against 6.5
-        // times for cells of h.
-        let n = self.n_active;
-        self.grid.build(&self.positions[..n], 0.5 * h);
-        let order = &self.grid.sorted;
-        self.packed.resize(n, Packed::default());
-        let (pos, vel) = (&self.positions, &self.velocities);
-        self.packed
-            .par_iter_mut()
-            .with_min_len(4096)
-            .zip(order.par_iter())
-            .for_each(|(d, &o)| {
-                d.x = pos[o as usize];
-                d.v = vel[o as usize];
-            });
-        let packed = &self.packed;
-        self.positions[..n]
-            .par_iter_mut()
-            .with_min_len(4096)
-            .zip(self.velocities[..n].par_iter_mut())
-            .zip(packed.par_iter())
-            .for_each(|((x, v), p)| {
-                *x = p.x;
-                *v = p.v;
-            });
-        // After the permutation a range of `sorted` is a range of particles.
-        for (i, s) in self.grid.sorted.iter_mut().enumerate() {
-            *s = i as u32;
-        }
-        let n_chunks = n.div_ceil(CHUNK);
-        if self.chunks.len() < n_chunks {
-            self.chunks.resize_with(n_chunks, Chunk::default);
-        }
-        self.densities.resize(n, 0.0);
-        self.pressure_terms.resize(n, 0.0);
-        self.accels.resize(n, Vec3::ZERO);
-    }
-
-    /// Neighbour lists (wind particles and sensors within h of each particle, the particle itself
-    /// included) and, from the same distances, the density with sensor volumes (5.4, 5.14) and
-    /// the pressure term p / rho^2.
-    fn search(&mut self, sensors: &SensorSet) {
-        let n = self.n_active;
-        let n_chunks = n.div_ceil(CHUNK);
-        self.sensor_grid.build(&self.sensor_x0, self.kernels.h_m);
-        let k = self.kernels;
-        let m = self.mass_kg;
-        let rho0 = self.rest_density;
-        let b = rho0 * self.params.sound_speed_m_s.powi(2) / self.params.exponent;
-        let gamma = self.params.exponent;
-        let pos = &self.positions;
-        let grid = &self.grid;
-        let sgrid = &self.sensor_grid;
-        let sx = &self.sensor_x0;
-        let vol = &sensors.volumes;
-        let h2 = k.h2;
-        if self.stencil.as_ref().is_none_or(|(c, _)| *c != grid.cell_m) {
-            self.stencil = Some((grid.cell_m, Stencil::new(k.h_m, grid.cell_m)));
-        }
-        let stencil = &self.stencil.as_ref().expect("stencil just built").1;
-        if self
-            .sensor_stencil
-            .as_ref()
-            .is_none_or(|(c, _)| *c != sgrid.cell_m)
-        {
-            self.sensor_stencil = Some((sgrid.cell_m, Stencil::new(k.h_m, sgrid.cell_m)));
-        }
-        let sensor_stencil = &self.sensor_stencil.as_ref().expect("stencil just built").1;
-        self.chunks[..n_chunks]
-            .par_iter_mut()
-            .zip(self.densities[..n].par_chunks_mut(CHUNK))
-            .zip(self.pressure_terms[..n].par_chunks_mut(CHUNK))
-            .enumerate()
-            .for_each(|(ci, ((ch, rho), pt))| {
-                ch.nbr_start.clear();
-                ch.sen_start.clear();
-                ch.sen.clear();
-                // `nbr` is written branch-free: every candidate is stored, and the fill `len`
-                // advances only past those within h.
-                let mut len = 0usize;
-                let lo = ci * CHUNK;
-                for li in 0..rho.len() {
-                    let xi = pos[lo + li];
-                    ch.nbr_start.push(len as u32);
-                    let nbr = &mut ch.nbr;
-                    // Sum of (h^2 - r^2)^3 over the particles within h (5.4; itself included).
-                    let mut sum_w = 0.0f32;
-                    grid.for_each_range_stencil(xi, stencil, |s, e| {
-                        if nbr.len() < len + (e - s) {
-                            nbr.resize(len + (e - s) + 1024, 0);
-                        }
-                        for (j, xj) in (s..e).zip(&pos[s..e]) {
-                            let r2 = (xi - *xj).length_squared();
-                            nbr[len] = j as u32;
-                            len += (r2 < h2) as usize;
-                            let q = h2 - r2;
-                            let q = if q > 0.0 { q } else { 0.0 };
-                            sum_w += q * q * q;
-                        }
-                    });
-                    ch.sen_start.push(ch.sen.len() as u32);
-                    let sen = &mut ch.sen;
-                    let mut sum_s = 0.0;
-                    sgrid.for_each_range_stencil(xi, sensor_stencil, |s, e| {
-                        for &kk in &sgrid.sorted[s..e] {
-                            let r2 = (xi - sx[kk as usize]).length_squared();
-                            if r2 < h2 {
-                                sen.push(kk);
-                                sum_s += vol[kk as usize] * k.poly6_r2(r2);
-                            }
-                        }
-                    });
-                    let r = m * k.poly6_alpha1 * sum_w + rho0 * sum_s;
-                    let p = if gamma == 1.0 {
-                        b * (r / rho0 - 1.0)
-                    } else {
-                        b * ((r / rho0).powf(gamma) - 1.0)
-                    };
-                    rho[li] = r;
-                    pt[li] = p.max(0.0) / (r * r);
-                }
-                ch.nbr_start.push(len as u32);
-                ch.sen_start.push(ch.sen.len() as u32);
-            });
-        let (rho, pt) = (&self.densities, &self.pressure_terms);
-        self.packed
-            .par_iter_mut()
-            .with_min_len(4096)
-            .enumerate()
-            .for_each(|(i, p)| {
-                p.rho = rho[i];
-                p.pt = pt[i];
-            });
-    }
-
-    /// Accelerations from pressure (5.5), viscosity (5.6) and the sensors (5.15, 5.17); the
-    /// sensors' reactions (5.16, 5.19) are recorded per chunk.
-    fn forces(&mut self, sensors: &SensorSet, stats: &mut StepStats) {
-        let n = self.n_active;
-        let k = self.kernels;
-        let m = self.mass_kg;
-        let mu = self.params.viscosity;
-        let g = self.gravity;
-        // Monaghan's Pi_ij = -nu (v_ij . x_ij) / (|x_ij|^2 + eps h^2), nu = 2 alpha h c / (rho_i + rho_j).
-        let av = 2.0 * self.params.artificial_viscosity * k.h_m * self.params.sound_speed_m_s;
-        let av_eps = 0.01 * k.h2;
-        let coupling = Coupling::new(&self.params, self.rest_density);
-        let rho0 = self.rest_density;
-        let pk = &self.packed;
-        let sx = &self.sensor_x0;
-        let sv = &sensors.velocities;
-        let sn = &sensors.normals;
-        let vol = &sensors.volumes;
-        let (h, spiky_c, visc_c) = (k.h_m, k.spiky_grad_c, k.visc_lap_c);
-        let n_chunks = n.div_ceil(CHUNK);
-        self.accels[..n]
-            .par_chunks_mut(CHUNK)
-            .zip(self.chunks[..n_chunks].par_iter_mut())
-            .enumerate()
-            .for_each(|(ci, (acc, ch))| {
-                ch.sensor_forces.clear();
-                ch.wind_from_sensors = [0.0; 3];
-                let mut max_a = 0.0f32;
-                let mut max_app = 0.0f32;
-                let mut max_rel = 0.0f32;
-                for li in 0..acc.len() {
-                    let i = ci * CHUNK + li;
-                    let Packed {
-                        x: xi,
-                        rho: rhoi,
-                        v: vi,
-                        pt: pti,
-                    } = pk[i];
-                    let mut a = Vec3::ZERO;
-                    let mut visc = Vec3::ZERO;
-                    // Branch-free over the list: the particle itself (r = 0) adds exactly zero.
-                    for &j in &ch.nbr[ch.nbr_start[li] as usize..ch.nbr_start[li + 1] as usize] {
-                        let q = pk[j as usize];
-                        let r = xi - q.x;
-                        let r2 = r.length_squared();
-                        let len = r2.sqrt();
-                        let inv_len = if len > 1e-9 { 1.0 / len } else { 0.0 };
-                        let d = h - len;
-                        let d = if d > 0.0 { d } else { 0.0 };
-                        // 5.5 in its symmetric form, -m_j (p_i/rho_i^2 + p_j/rho_j^2) grad W: the
-                        // thesis prints (p_i^2 + p_j^2)/(rho_i rho_j) and omits the sign.
-                        let vx = (vi - q.v).dot(r);
-                        let approach = if vx < 0.0 { vx } else { 0.0 };
-                        max_app = max_app.max(-approach * inv_len);
-                        let pi = -av * approach / ((rhoi + q.rho) * (r2 + av_eps));
-                        // grad W_spiky = -45 / (pi h^6) (h - r)^2 r / |r|.
-                        a -= r * (spiky_c * d * d * inv_len * (m * (pti + q.pt + pi)));
-                        // Viscosity-kernel Laplacian 45 / (pi h^6) (h - r).
-                        visc += (q.v - vi) * (m / q.rho * visc_c * d);
-                    }
-                    a += visc * (mu / rhoi);
-                    let mut f_s = Vec3::ZERO;
-                    for &s in &ch.sen[ch.sen_start[li] as usize..ch.sen_start[li + 1] as usize] {
-                        let su = s as usize;
-                        let r = xi - sx[su];
-                        let len = r.length();
-                        max_rel = max_rel.max((vi - sv[su]).length());
-                        let f = coupling.force_on_wind(
-                            &k,
-                            r,
-                            len,
-                            vi - sv[su],
-                            sn[su],
-                            rho0 * vol[su],
-                            m,
-                            rhoi,
-                            pti,
-                        );
-                        f_s += f;
-                        ch.sensor_forces.push((s, -f));
-                    }
-                    for c in 0..3 {
-                        ch.wind_from_sensors[c] += f_s[c] as f64;
-                    }
-                    a += f_s / m;
-                    max_a = max_a.max(a.length());
-                    acc[li] = a + g;
-                }
-                ch.max_accel = max_a;
-                ch.max_approach = max_app;
-                ch.max_sensor_rel = max_rel;
-            });
-        for c in &self.chunks[..n_chunks] {
-            stats.neighbour_pairs +=
-                (c.nbr_start[c.nbr_start.len() - 1] as usize - (c.nbr_start.len() - 1)) as u64;
-            stats.sensor_pairs += c.sen.len() as u64;
-        }
-    }
-
-    /// Symplectic Euler, then the distance check against the sensor sheet (5.2): a particle that
-    /// would pass a sensor's plane within its patch stops on its own side, with its normal velocity
-    /// relative to the sensor removed; that momentum goes to the sensor.
-    ///
-    /// The check is swept: `crossing` tests where the particle meets the plane, and the sensors
-    /// looked up around the end point are all those within the particle's move plus the largest
-    /// sensor move and patch, which holds every sensor whose patch the particle can pass through
-    /// during the sub-step, however long the move.
-    fn integrate(&mut self, dts: f32, sensors: &SensorSet) {
-        let n = self.n_active;
-        let n_chunks = n.div_ceil(CHUNK);
-        self.sensor_grid.build(&self.sensor_x1, self.kernels.h_m);
-        let sgrid = &self.sensor_grid;
-        let (sx0, sx1) = (&self.sensor_x0, &self.sensor_x1);
-        let (sn0, sn1) = (&self.sensor_n0, &self.sensor_n1);
-        let sv = &sensors.velocities;
-        let patch = &sensors.patch_radius_m;
-        let reach = patch.iter().copied().fold(0.0f32, f32::max)
-            + dts * sv.iter().map(|v| v.length()).fold(0.0f32, f32::max);
-        let m = self.mass_kg;
-        let offset = 1e-3 * self.params.spacing_m;
-        let acc = &self.accels;
-        let inflow = self.inflow;
-        self.positions[..n]
-            .par_chunks_mut(CHUNK)
-            .zip(self.velocities[..n].par_chunks_mut(CHUNK))
-            .zip(self.chunks[..n_chunks].par_iter_mut())
-            .enumerate()
-            .for_each(|(ci, ((xs, vs), ch))| {
-                ch.impulses.clear();
-                ch.wind_impulse = [0.0; 3];
-                ch.collisions = 0;
-                ch.crossings = 0;
-                for li in 0..xs.len() {
-                    let i = ci * CHUNK + li;
-                    let x0 = xs[li];
-                    let mut v = match inflow {
-                        Some((u, s_end, v_amb)) if x0.dot(u) < s_end => v_amb,
-                        _ => vs[li] + acc[i] * dts,
-                    };
-                    let mut x1 = x0 + v * dts;
-                    if !sgrid.is_empty() {
-                        // Up to three passes: a correction against one sensor may meet another's plane.
-                        for _ in 0..3 {
-                            let mut hit = None;
-                            sgrid.for_each_range(x1, reach + (x1 - x0).length(), |s, e| {
-                                for &k in &sgrid.sorted[s..e] {
-                                    let k = k as usize;
-                                    if hit.is_none() {
-                                        if let Some(c) = crossing(
-                                            x0, x1, sx0[k], sx1[k], sn0[k], sn1[k], patch[k],
-                                        ) {
-                                            hit = Some((k, c));
-                                        }
-                                    }
-                                }
-                            });
-                            let Some((k, (d0, d1))) = hit else { break };
-                            let nk = sn1[k];
-                            x1 += (offset.copysign(d0) - d1) * nk;
-                            let vn = (v - sv[k]).dot(nk);
-                            if vn * d0 < 0.0 {
-                                let dv = -vn * nk;
-                                v += dv;
-                                ch.impulses.push((k as u32, -m * dv));
-                                for c in 0..3 {
-                                    ch.wind_impulse[c] += (m * dv[c]) as f64;
-                                }
-                            }
-                            ch.collisions += 1;
-                        }
-                        let mut crossed = false;
-                        sgrid.for_each_range(x1, reach + (x1 - x0).length(), |s, e| {
-                            for &k in &sgrid.sorted[s..e] {
-                                let k = k as usize;
-                                crossed |=
-                                    crossing(x0, x1, sx0[k], sx1[k], sn0[k], sn1[k], patch[k])
-                                        .is_some();
-                            }
-                        });
-                        ch.crossings += crossed as u64;
-                    }
-                    xs[li] = x1;
-                    vs[li] = v;
-                }
-            });
-    }
-
-    /// Stable partition: SPH particles (upstream of the far wake) first, the far wake after.
-    /// The SPH particles are those inside the region's box and upstream of `active_downstream_m`
-    /// behind the last kite; the rest (downstream, or thrown sideways out of the box behind the
-    /// kites) are the ballistic far wake. With `active_downstream_m` infinite every particle is
-    /// SPH.
-    fn partition_active(&mut self, ambient: &AmbientWind) {
-        let n = self.positions.len();
-        let region = match self.region(ambient) {
-            Some(r) if self.open => r,
-            _ => {
-                self.n_active = n;
-                return;
-            }
-        };
-        self.scratch.clear();
-        self.scratch_b.clear();
-        let mut w = 0;
-        for r in 0..n {
-            let (x, v) = (self.positions[r], self.velocities[r]);
-            let sph = if self.params.active_downstream_m.is_finite() {
-                x.dot(region.u) <= region.s_active && region.contains(x)
-            } else {
-                true
-            };
-            if sph {
-                self.positions[w] = x;
-                self.velocities[w] = v;
-                w += 1;
-            } else {
-                self.scratch.push(x);
-                self.scratch_b.push(v);
-            }
-        }
-        self.positions[w..].copy_from_slice(&self.scratch);
-        self.velocities[w..].copy_from_slice(&self.scratch_b);
-        self.n_active = w;
-    }
-
-    /// Retires particles outside the region around the kites (and below the ground); returns how
-    /// many.
-    ///
-    /// Behind the last kite only the far end of the region (and the ground) retires: the wake
-    /// spreads sideways past the kite, and retiring it at the region's sides kept only a fifth of
-    /// the 2.4 s of stream the region holds (measured: 6 200 particles of 30 000 in
-    /// `thesis-single`). What leaves the box behind the kites is ballistic far wake
-    /// (`partition_active`), so it costs no SPH and does not stretch the grid (measured: keeping
-    /// such particles in SPH made the grid 600 000 cells for 7 000 particles).
-    ///
-    /// At `max_particles` the wake furthest downstream makes room for this step's layers, so the
-    /// inflow never misses a layer while there is wake to drop.
-    fn retire(&mut self, dt_s: f32, ambient: &AmbientWind, time_s: f32) -> usize {
-        let Some(region) = self.region(ambient) else {
-            return 0;
-        };
-        // The last kite's plane.
-        let s_wake = self
-            .focus
-            .iter()
-            .map(|f| f.dot(region.u))
-            .fold(f32::NEG_INFINITY, f32::max);
-        let (u, s_end) = (region.u, region.s_end);
-        let keep = |p: Vec3| {
-            let s = p.dot(u);
-            region.contains(p) || (s > s_wake && s <= s_end && p.y >= 0.0)
-        };
-        let before = self.positions.len();
-        let mut w = 0;
-        for r in 0..before {
-            let p = self.positions[r];
-            if p.is_finite() && self.velocities[r].is_finite() && keep(p) {
-                self.positions[w] = p;
-                self.velocities[w] = self.velocities[r];
-                w += 1;
-            }
-        }
-        self.positions.truncate(w);
-        self.velocities.truncate(w);
-        // This step's layers (as `emit` will lay them).
-        let d = self.params.spacing_m;
-        let speed = ambient
-            .velocity_at(region.emitter_centre(), time_s)
-            .dot(u)
-            .max(0.0);
-        let layers = ((self.emit_accum_m + speed * dt_s) / d).floor() as usize;
-        let (na, nb) = layer_dims(&region, d);
-        let over = (w + layers * na * nb).saturating_sub(self.params.max_particles);
-        if over > 0 {
-            let mut wake: Vec<(f32, usize)> = (0..w)
-                .map(|i| (self.positions[i].dot(u), i))
-                .filter(|&(s, _)| s > s_wake)
-                .collect();
-            let drop = over.min(wake.len());
-            if drop > 0 {
-                let k = wake.len() - drop;
-                wake.select_nth_unstable_by(k, |a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-                let mut gone = vec![false; w];
-                for &(_, i) in &wake[k..] {
-                    gone[i] = true;
-                }
-                let mut kept = 0;
-                for r in 0..w {
-                    if !gone[r] {
-                        self.positions[kept] = self.positions[r];
-                        self.velocities[kept] = self.velocities[r];
-                        kept += 1;
-                    }
-                }
-                self.positions.truncate(kept);
-                self.velocities.truncate(kept);
-            }
-        }
-        before - self.positions.len()
-    }
-
-    /// Emits whole lattice layers at the emitter plane as the ambient wind carries the previous
-    /// ones away (so the density is the lattice's whatever the speed and step); returns how many.
-    fn emit(&mut self, dt_s: f32, ambient: &AmbientWind, time_s: f32) -> usize {
-        let Some(region) = self.region(ambient) else {
-            return 0;
-        };
-        let d = self.params.spacing_m;
-        let centre = region.emitter_centre();
-        let wind = ambient.velocity_at(centre, time_s);
-        let speed = wind.dot(region.u).max(0.0);
-        let before = self.positions.len();
-        // `emit_accum_m` is how far the newest layer has come from the emitter plane at the start
-        // of the step; a layer emitted now starts `v dt` short of where it must be at the step's
-        // end, so that every layer is one spacing behind the previous one.
-        if !self.primed {
-            // Fill from the emitter to just upstream of the kites, so they meet the wind at once.
-            self.primed = true;
-            self.emit_accum_m = 0.0;
-            let mut s = 0.0;
-            while s < region.s_kite - 2.0 * d {
-                self.emit_layer(&region, s, ambient, time_s);
-                s += d;
-            }
-        }
-        let travel = speed * dt_s;
-        self.emit_accum_m += travel;
-        while self.emit_accum_m >= d {
-            self.emit_accum_m -= d;
-            self.emit_layer(&region, self.emit_accum_m - travel, ambient, time_s);
-        }
-        self.positions.len() - before
-    }
-
-    fn emit_layer(&mut self, region: &Region, s: f32, ambient: &AmbientWind, time_s: f32) {
-        let d = self.params.spacing_m;
-        let (na, nb) = layer_dims(region, d);
-        if self.positions.len() + na * nb > self.params.max_particles {
-            return;
-        }
-        let j = self.params.jitter * d;
-        for ib in 0..nb {
-            for ia in 0..na {
-                let a = region.a0 + (ia as f32 + 0.5) * d + j * self.uniform();
-                let b = region.b0 + (ib as f32 + 0.5) * d + j * self.uniform();
-                let ss = s + j * self.uniform();
-                let p = region.point(region.s_emit + ss, a, b);
-                self.positions.push(p);
-                self.velocities.push(ambient.velocity_at(p, time_s));
-            }
-        }
-    }
-
-    /// Uniform in [-1, 1) (splitmix64).
-    fn uniform(&mut self) -> f32 {
-        self.rng = self.rng.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.rng;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^= z >> 31;
-        ((z >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
-    }
-
-    fn region(&self, ambient: &AmbientWind) -> Option<Region> {
-        if self.focus.is_empty() {
-            return None;
-        }
-        let u = ambient.direction().normalize_or(Vec3::X);
-        let e1 = Vec3::Y.cross(u).normalize_or(Vec3::Z);
-        let e2 = u.cross(e1);
-        let p = &self.params;
-        let (mut s0, mut s1) = (f32::INFINITY, f32::NEG_INFINITY);
-        let (mut a0, mut a1, mut b0, mut b1) = (
-            f32::INFINITY,
-            f32::NEG_INFINITY,
-            f32::INFINITY,
-            f32::NEG_INFINITY,
-        );
-        for f in &self.focus {
-            s0 = s0.min(f.dot(u));
-            s1 = s1.max(f.dot(u));
-            a0 = a0.min(f.dot(e1));
-            a1 = a1.max(f.dot(e1));
-            b0 = b0.min(f.dot(e2));
-            b1 = b1.max(f.dot(e2));
-        }
-        let half = 0.5 * p.emitter_side_m;
-        let s_emit = s0 - p.emitter_upstream_m;
-        Some(Region {
-            u,
-            e1,
-            e2,
-            s_emit,
-            s_kite: p.emitter_upstream_m,
-            s_end: s1 + p.region_downstream_m,
-            s_active: s1 + p.active_downstream_m,
-            a0: a0 - half,
-            a1: a1 + half,
-            b0: b0 - half,
-            b1: b1 + half,
-            margin: p.region_margin_m,
-            spacing: p.spacing_m,
-        })
-    }
-}
-
-/// Lattice nodes of one emitter layer across and up the emitter's square.
-fn layer_dims(region: &Region, d: f32) -> (usize, usize) {
-    let na = ((region.a1 - region.a0) / d).round().max(1.0) as usize;
-    let nb = ((region.b1 - region.b0) / d).round().max(1.0) as usize;
-    (na, nb)
-}
-
-/// The emitter's frame and the box around the kites in which particles live.
-struct Region {
-    /// Along the wind, across it (horizontal), and the third axis.
-    u: Vec3,
-    e1: Vec3,
-    e2: Vec3,
-    /// Emitter plane, along `u`, m.
-    s_emit: f32,
-    /// Distance from the emitter to the first kite, m.
-    s_kite: f32,
-    /// Retirement plane downstream, along `u`, m.
-    s_end: f32,
-    /// Start of the far wake, along `u`, m.
-    s_active: f32,
-    /// Emitter cross-section along e1 and e2, m.
-    a0: f32,
-    a1: f32,
-    b0: f32,
-    b1: f32,
-    margin: f32,
-    spacing: f32,
-}
-
-impl Region {
-    fn point(&self, s: f32, a: f32, b: f32) -> Vec3 {
-        self.u * s + self.e1 * a + self.e2 * b
-    }
-    fn emitter_centre(&self) -> Vec3 {
-        self.point(
-            self.s_emit,
-            0.5 * (self.a0 + self.a1),
-            0.5 * (self.b0 + self.b1),
-        )
-    }
-    fn contains(&self, p: Vec3) -> bool {
-        let (s, a, b) = (p.dot(self.u), p.dot(self.e1), p.dot(self.e2));
-        p.y >= 0.0
-            && s >= self.s_emit - 2.0 * self.spacing
-            && s <= self.s_end
-            && a >= self.a0 - self.margin
-            && a <= self.a1 + self.margin
-            && b >= self.b0 - self.margin
-            && b <= self.b1 + self.margin
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// A fast oblique move through a sensor's patch that ends beside the patch is a crossing (the
-    /// end point alone would not show it), and a move that passes the plane outside the patch is
-    /// not.
-    #[test]
-    fn the_sheet_check_is_swept() {
-        let (s, n, patch) = (Vec3::ZERO, Vec3::X, 0.05);
-        // Through the plane at y = 0.02 (inside), ending at y = 0.2 (outside the patch).
-        let (x0, x1) = (Vec3::new(-0.1, -0.16, 0.0), Vec3::new(0.1, 0.2, 0.0));
-        let c = crossing(x0, x1, s, s, n, n, patch).expect("the move passes through the patch");
-        assert!(c.0 < 0.0 && c.1 > 0.0, "signed distances {c:?}");
-        // Through the plane at y = 0.1 (outside), ending at y = 0.0 (inside the patch's reach).
-        let (x0, x1) = (Vec3::new(-0.1, 0.2, 0.0), Vec3::new(0.1, 0.0, 0.0));
-        assert!(crossing(x0, x1, s, s, n, n, patch).is_none());
-        // A sensor moving along with the particle: no relative crossing.
-        let (x0, x1) = (Vec3::new(-0.01, 0.0, 0.0), Vec3::new(0.09, 0.0, 0.0));
-        let (s0, s1) = (Vec3::ZERO, Vec3::new(0.1, 0.0, 0.0));
-        assert!(crossing(x0, x1, s0, s1, n, n, patch).is_none());
     }
 }

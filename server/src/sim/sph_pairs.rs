@@ -1,0 +1,227 @@
+//! The two pair loops of the SPH wind step (thesis 5.1): the candidate test with the density
+//! (eq. 5.4) and the pair forces (pressure 5.5 in its symmetric form, Monaghan's artificial
+//! viscosity, viscosity 5.6), each as a scalar loop and, on x86-64 with AVX2 and FMA, as an
+//! 8-wide loop chosen at run time ([`PairIsa::detect`]); with AVX-512F the candidate test runs
+//! 16 wide.
+//!
+//! After the counting sort the particle arrays are in cell order, so a stencil row of cells is a
+//! contiguous run of particles: [`neighbours`] tests eight of them per instruction from the
+//! struct-of-arrays coordinates and appends those within h to the neighbour list (a compress by a
+//! permutation table). [`pair_forces`] loads eight neighbours' 32-byte [`Packed`] records and
+//! transposes them into eight lanes of position, density, velocity and p / rho^2.
+//!
+//! The SIMD and scalar paths sum in different orders (eight partial sums, fused multiply-adds,
+//! and the SIMD path's grid cells of h rather than h/2 order the particles differently), so their
+//! results differ by float rounding: after one step 8e-7 of rho_0 on a density and 5e-6 m/s on a
+//! speed, after 0.25 s 2e-4 of the plate's force (`tests/sph.rs`). Each path is deterministic, and
+//! the choice is made once per process (`SphWind::isa`), so 1 and 2 threads on one machine take
+//! the same path and give the same state bit for bit.
+
+use glam::Vec3;
+
+use super::grid::{NeighbourGrid, Stencil};
+
+/// What the force pass reads of a neighbour, in one 32-byte record so that a neighbour costs one
+/// cache access (and one 8-lane load): position, density, velocity and p / rho^2.
+#[derive(Debug, Default, Clone, Copy)]
+#[repr(C, align(32))]
+pub(super) struct Packed {
+    pub x: Vec3,
+    pub rho: f32,
+    pub v: Vec3,
+    pub pt: f32,
+}
+
+/// Instruction set of the pair loops.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PairIsa {
+    Scalar,
+    /// AVX2 with FMA, 8 lanes of f32.
+    Avx2,
+    /// AVX-512F for the candidate test (16 lanes, a native compress); the pair forces as `Avx2`.
+    Avx512,
+}
+
+impl PairIsa {
+    /// The widest path this CPU runs.
+    pub fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
+            if is_x86_feature_detected!("avx512f") {
+                return Self::Avx512;
+            }
+            return Self::Avx2;
+        }
+        Self::Scalar
+    }
+
+    /// Whether this CPU runs `self`.
+    pub fn available(self) -> bool {
+        match self {
+            Self::Scalar => true,
+            #[cfg(target_arch = "x86_64")]
+            Self::Avx2 => is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma"),
+            #[cfg(target_arch = "x86_64")]
+            Self::Avx512 => Self::Avx2.available() && is_x86_feature_detected!("avx512f"),
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => false,
+        }
+    }
+}
+
+/// Constants of the pair forces: support h (m), the Spiky-gradient and viscosity-Laplacian
+/// constants, particle mass (kg), 2 alpha h c of the artificial viscosity and its 0.01 h^2.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct PairConsts {
+    pub h: f32,
+    pub spiky_c: f32,
+    pub visc_c: f32,
+    pub m: f32,
+    pub av: f32,
+    pub av_eps: f32,
+}
+
+/// Struct-of-arrays copy of the SPH particles' positions in cell order, padded by [`PAD`] entries
+/// so an 8-lane load at any particle stays inside.
+#[derive(Debug, Default)]
+pub(super) struct Coords {
+    pub x: Vec<f32>,
+    pub y: Vec<f32>,
+    pub z: Vec<f32>,
+}
+
+pub(super) const PAD: usize = 8;
+
+/// The candidate ranges of the last particle searched and their [`NeighbourGrid::stencil_key`]:
+/// the next particle of the same cell (they come in cell order) reuses them.
+#[derive(Debug, Default)]
+pub(super) struct RangeCache {
+    key: Option<[i32; 4]>,
+    ranges: Vec<(u32, u32)>,
+}
+
+impl RangeCache {
+    /// Forgets the ranges (the grid was rebuilt).
+    pub fn clear(&mut self) {
+        self.key = None;
+        self.ranges.clear();
+    }
+}
+
+impl Coords {
+    /// Room for `n` particles and the padding (the caller fills `..n`).
+    pub fn resize(&mut self, n: usize) {
+        for c in [&mut self.x, &mut self.y, &mut self.z] {
+            c.resize(n + PAD, 0.0);
+        }
+    }
+}
+
+/// Appends to `nbr` (from `*len`) every particle within h of `xi` among the cells `stencil`
+/// reaches (the particle itself included), and returns the sum of (h^2 - r^2)^3 over them (eq.
+/// 5.4 without its constant). `grid` must index the particles in the order of `pos` and `c`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(super) fn neighbours(
+    isa: PairIsa,
+    grid: &NeighbourGrid,
+    stencil: &Stencil,
+    c: &Coords,
+    pos: &[Vec3],
+    xi: Vec3,
+    h2: f32,
+    nbr: &mut Vec<u32>,
+    len: &mut usize,
+    cache: &mut RangeCache,
+) -> f32 {
+    match isa {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `Avx2` is only chosen when the CPU has AVX2 and FMA (`PairIsa::detect`); the
+        // coordinates hold every particle of `grid` plus `PAD` entries.
+        PairIsa::Avx2 => unsafe { avx2::neighbours(grid, stencil, c, xi, h2, nbr, len, cache) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `Avx512` is only chosen when the CPU has AVX-512F (`PairIsa::detect`, or a
+        // caller that checked `available`); loads are masked to the ranges.
+        PairIsa::Avx512 => unsafe { avx512::neighbours(grid, stencil, c, xi, h2, nbr, len, cache) },
+        _ => {
+            let _ = cache;
+            let mut sum_w = 0.0f32;
+            let mut n = *len;
+            grid.for_each_range_stencil(xi, stencil, |s, e| {
+                if nbr.len() < n + (e - s) {
+                    nbr.resize(n + (e - s) + 1024, 0);
+                }
+                // Branch-free: every candidate is stored, and the fill `n` advances only past
+                // those within h.
+                for (j, xj) in (s..e).zip(&pos[s..e]) {
+                    let r2 = (xi - *xj).length_squared();
+                    nbr[n] = j as u32;
+                    n += (r2 < h2) as usize;
+                    let q = h2 - r2;
+                    let q = if q > 0.0 { q } else { 0.0 };
+                    sum_w += q * q * q;
+                }
+            });
+            *len = n;
+            sum_w
+        }
+    }
+}
+
+/// Pressure and artificial-viscosity acceleration of particle `i` from its neighbours `list`, the
+/// viscosity sum of eq. 5.6 before its factor mu / rho_i, and the largest speed at which a
+/// neighbour approaches, m/s. The particle itself may be in `list` (it adds exactly zero).
+#[inline(always)]
+pub(super) fn pair_forces(
+    isa: PairIsa,
+    pk: &[Packed],
+    i: usize,
+    list: &[u32],
+    k: &PairConsts,
+) -> (Vec3, Vec3, f32) {
+    match isa {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `Avx2` is only chosen when the CPU has AVX2 and FMA (`PairIsa::detect`); the
+        // loads stay in `pk` (`avx2::pair_forces` clamps the ids, and `i` is bounds-checked).
+        PairIsa::Avx2 | PairIsa::Avx512 => unsafe { avx2::pair_forces(pk, i, list, k) },
+        _ => pair_forces_scalar(pk, i, list, k),
+    }
+}
+
+fn pair_forces_scalar(pk: &[Packed], i: usize, list: &[u32], k: &PairConsts) -> (Vec3, Vec3, f32) {
+    let Packed {
+        x: xi,
+        rho: rhoi,
+        v: vi,
+        pt: pti,
+    } = pk[i];
+    let mut a = Vec3::ZERO;
+    let mut visc = Vec3::ZERO;
+    let mut max_app = 0.0f32;
+    for &j in list {
+        let q = pk[j as usize];
+        let r = xi - q.x;
+        let r2 = r.length_squared();
+        let len = r2.sqrt();
+        let inv_len = if len > 1e-9 { 1.0 / len } else { 0.0 };
+        let d = k.h - len;
+        let d = if d > 0.0 { d } else { 0.0 };
+        // 5.5 in its symmetric form, -m_j (p_i/rho_i^2 + p_j/rho_j^2) grad W: the thesis prints
+        // (p_i^2 + p_j^2)/(rho_i rho_j) and omits the sign.
+        let vx = (vi - q.v).dot(r);
+        let approach = if vx < 0.0 { vx } else { 0.0 };
+        max_app = max_app.max(-approach * inv_len);
+        let pi = -k.av * approach / ((rhoi + q.rho) * (r2 + k.av_eps));
+        // grad W_spiky = -45 / (pi h^6) (h - r)^2 r / |r|.
+        a -= r * (k.spiky_c * d * d * inv_len * (k.m * (pti + q.pt + pi)));
+        // Viscosity-kernel Laplacian 45 / (pi h^6) (h - r).
+        visc += (q.v - vi) * (k.m / q.rho * k.visc_c * d);
+    }
+    (a, visc, max_app)
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx2;
+
+#[cfg(target_arch = "x86_64")]
+mod avx512;
