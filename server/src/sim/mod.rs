@@ -4,8 +4,8 @@
 //! One concept per file, named after its paper or thesis section:
 //! - [`world`]: [`World`] and its `step`, the stages of a tick in order.
 //! - [`line`]: the kite line, shared by its three methods: [`string_csm`] (Chain Shape Matching,
-//!   thesis ch. 4; its strain limiting in [`strain_limit_direct`]), [`string_xpbd`] (XPBD, Macklin 2016) and [`mass_spring`] (explicit springs;
-//!   also the tails).
+//!   thesis ch. 4; its strain limiting in [`strain_limit_direct`]), [`string_xpbd`] (XPBD,
+//!   Macklin 2016) and [`mass_spring`] (explicit springs; also the tails).
 //! - [`kite`]: rigid kites, their sensors and bridle (thesis ch. 6); [`kite_tail`]: their tails.
 //! - [`aero_table`]: coefficient-table aerodynamics (Okamoto 2009).
 //! - [`sph`], [`kernels`], [`grid`], [`akinci`]: SPH wind and its one-layer sensor coupling (ch. 5);
