@@ -102,7 +102,10 @@ pub fn run(a: AeroArgs) -> anyhow::Result<()> {
         a.seconds
     );
     if let Some(d) = a.spacing {
-        anyhow::ensure!(d >= 0.03 && d <= 1.0, "--spacing: {d} m outside [0.03, 1]");
+        anyhow::ensure!(
+            (0.03..=1.0).contains(&d),
+            "--spacing: {d} m outside [0.03, 1]"
+        );
     }
     if let Some(r) = a.support_over_spacing {
         anyhow::ensure!(

@@ -676,12 +676,12 @@ fn stability_words(
     s + "\n"
 }
 
-fn best_within<'a>(
-    runs: &'a [LineRunResult],
+fn best_within(
+    runs: &[LineRunResult],
     m: LineMethod,
     budget: f64,
     err: impl Fn(&LineRunResult) -> Option<f64>,
-) -> Option<(f64, &'a LineRunResult)> {
+) -> Option<(f64, &LineRunResult)> {
     runs.iter()
         .filter(|r| r.spec.method == m && r.stable && r.wall_per_sim_s <= budget)
         .filter_map(|r| Some((err(r)?, r)))

@@ -420,12 +420,11 @@ pub fn run_line(spec: LineRunSpec) -> LineRunResult {
     let mut max_strain = None;
     if stable {
         match spec.case {
-            LineCase::Mode => {
-                if crossings.len() >= 3 {
-                    let span = crossings.last().unwrap() - crossings[0];
-                    measured = Some(std::f64::consts::PI * (crossings.len() - 1) as f64 / span);
-                }
+            LineCase::Mode if crossings.len() >= 3 => {
+                let span = crossings.last().unwrap() - crossings[0];
+                measured = Some(std::f64::consts::PI * (crossings.len() - 1) as f64 / span);
             }
+            LineCase::Mode => {}
             LineCase::Swing => {}
             _ if count > 0 => {
                 measured = Some(sum_a / count as f64);

@@ -56,6 +56,7 @@
 //! - span 10 m, 10.5 m (9.2 m): under 0.2 %; span 20 m, 20.4 m (29 m, the `line-catenary`
 //!   scene): under 0.1 %;
 //! - span 30 m, 30.15 m (87 m): -0.27, +0.24, +0.06, +0.02 %.
+//!
 //! A kite line at flying tension has a radius of hundreds of metres, so the trap does not bite
 //! there. The largest strain is at most 0.01 % in every case of the sweep. (The projection in
 //! its earlier form, with the geometric stiffness as extra mass on each node alone, ran away on
