@@ -106,6 +106,24 @@ impl RangeCache {
         self.key = None;
         self.ranges.clear();
     }
+
+    /// The candidate ranges of the cells `stencil` reaches from `xi`: those of the previous
+    /// query when `xi` lies in the same cell (`NeighbourGrid::stencil_key`), else found anew.
+    pub fn ranges_for(
+        &mut self,
+        grid: &NeighbourGrid,
+        stencil: &Stencil,
+        xi: Vec3,
+    ) -> &[(u32, u32)] {
+        let key = grid.stencil_key(xi, stencil);
+        if key.is_none() || key != self.key {
+            self.ranges.clear();
+            let r = &mut self.ranges;
+            grid.for_each_range_stencil(xi, stencil, |s, e| r.push((s as u32, e as u32)));
+            self.key = key;
+        }
+        &self.ranges
+    }
 }
 
 impl Coords {

@@ -54,13 +54,7 @@ pub unsafe fn neighbours(
         c.x.len() >= grid.len() + PAD && c.y.len() == c.x.len() && c.z.len() == c.x.len(),
         "coordinates must cover the grid's particles and the padding"
     );
-    let key = grid.stencil_key(xi, stencil);
-    if key.is_none() || key != cache.key {
-        cache.ranges.clear();
-        let r = &mut cache.ranges;
-        grid.for_each_range_stencil(xi, stencil, |s, e| r.push((s as u32, e as u32)));
-        cache.key = key;
-    }
+    let ranges = cache.ranges_for(grid, stencil, xi);
     let (px, py, pz) = (c.x.as_ptr(), c.y.as_ptr(), c.z.as_ptr());
     let (xx, xy, xz) = (
         _mm256_set1_ps(xi.x),
@@ -71,7 +65,7 @@ pub unsafe fn neighbours(
     let lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
     let mut acc = _mm256_setzero_ps();
     let mut n = *len;
-    for &(s, e) in &cache.ranges {
+    for &(s, e) in ranges {
         let (s, e) = (s as usize, e as usize);
         if nbr.len() < n + (e - s) + PAD {
             nbr.resize(n + (e - s) + PAD + 1024, 0);

@@ -22,13 +22,7 @@ pub unsafe fn neighbours(
         c.x.len() >= grid.len() && c.y.len() == c.x.len() && c.z.len() == c.x.len(),
         "coordinates must cover the grid's particles"
     );
-    let key = grid.stencil_key(xi, stencil);
-    if key.is_none() || key != cache.key {
-        cache.ranges.clear();
-        let r = &mut cache.ranges;
-        grid.for_each_range_stencil(xi, stencil, |s, e| r.push((s as u32, e as u32)));
-        cache.key = key;
-    }
+    let ranges = cache.ranges_for(grid, stencil, xi);
     let (px, py, pz) = (c.x.as_ptr(), c.y.as_ptr(), c.z.as_ptr());
     let (xx, xy, xz) = (
         _mm512_set1_ps(xi.x),
@@ -39,7 +33,7 @@ pub unsafe fn neighbours(
     let lanes = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
     let mut acc = _mm512_setzero_ps();
     let mut n = *len;
-    for &(s, e) in &cache.ranges {
+    for &(s, e) in ranges {
         let (s, e) = (s as usize, e as usize);
         if nbr.len() < n + (e - s) + 16 {
             nbr.resize(n + (e - s) + 16 + 1024, 0);
