@@ -58,6 +58,8 @@ use glam::{DMat3, DVec3};
 use super::line::{BodyLink, Line};
 use super::string_csm::NodeKind;
 
+mod kkt;
+
 /// Newton steps at most.
 const MAX_ITERATIONS: usize = 60;
 
@@ -72,6 +74,9 @@ pub(crate) const CONVERGED_FRACTION: f64 = 1e-4;
 /// its price is a pinned 5.5 m catenary of 0.1 m segments at 1/120 and 1/240 s, see
 /// `string_csm`.)
 const MOVE_FRACTION: f64 = 10.0;
+
+/// The fast path's stop: its last Newton step moved no node further than this many tolerances.
+const KKT_MOVE_FRACTION: f64 = 10.0;
 
 /// `k` of the augmented Lagrangian over the heaviest line node's mass: large enough that a
 /// multiplier update removes most of the constraint error on a 300-node line between a hand
@@ -168,6 +173,37 @@ impl Sym3 {
         }
     }
 
+    /// `P self P` with `P = I - n n^T`, given `u = self n` and `nu = n . u`.
+    #[inline(always)]
+    fn project_out(&self, n: DVec3, u: DVec3, nu: f64) -> Sym3 {
+        Sym3 {
+            xx: self.xx - 2.0 * n.x * u.x + nu * n.x * n.x,
+            yy: self.yy - 2.0 * n.y * u.y + nu * n.y * n.y,
+            zz: self.zz - 2.0 * n.z * u.z + nu * n.z * n.z,
+            xy: self.xy - n.x * u.y - u.x * n.y + nu * n.x * n.y,
+            xz: self.xz - n.x * u.z - u.x * n.z + nu * n.x * n.z,
+            yz: self.yz - n.y * u.z - u.y * n.z + nu * n.y * n.z,
+        }
+    }
+
+    #[inline(always)]
+    fn scaled(&self, f: f64) -> Sym3 {
+        Sym3 {
+            xx: f * self.xx,
+            yy: f * self.yy,
+            zz: f * self.zz,
+            xy: f * self.xy,
+            xz: f * self.xz,
+            yz: f * self.yz,
+        }
+    }
+
+    /// `self += f z z^T`.
+    #[inline(always)]
+    fn add_outer(&mut self, z: DVec3, f: f64) {
+        self.add_iso_rank1(0.0, f, z);
+    }
+
     /// `(a I + b n n^T) self (a I + b n n^T)`.
     #[inline(always)]
     fn sandwich(&self, a: f64, b: f64, n: DVec3) -> Sym3 {
@@ -221,6 +257,9 @@ pub(crate) struct ProjectionScratch {
     /// Per node: the pivot's inverse and the eliminated right-hand side.
     pivot_inv: Vec<Sym3>,
     rhs: Vec<DVec3>,
+    /// The warm multipliers, kept for a fall-back from the fast path.
+    lambda_warm: Vec<f64>,
+    kkt: kkt::KktScratch,
 }
 
 /// The segments at the positions last evaluated.
@@ -489,9 +528,24 @@ pub(crate) fn project(
         k,
     };
 
-    let mut phi = prob.evaluate(x, lambda, seg);
+    w.lambda_warm.clone_from(lambda);
+    let fast = kkt::solve(
+        &prob,
+        x,
+        lambda,
+        tol,
+        KKT_MOVE_FRACTION * tol,
+        step_limit,
+        &mut w.kkt,
+    );
     let mut steps = 0;
-    while steps < MAX_ITERATIONS {
+    let mut phi = 0.0;
+    if fast.is_none() {
+        x.copy_from_slice(&w.x0);
+        lambda.copy_from_slice(&w.lambda_warm);
+        phi = prob.evaluate(x, lambda, seg);
+    }
+    while fast.is_none() && steps < MAX_ITERATIONS {
         steps += 1;
         prob.newton_step(x, lambda, seg, &mut work);
         let (mut moved, mut slope) = (0.0f64, 0.0f64);
@@ -543,5 +597,5 @@ pub(crate) fn project(
             NodeKind::Hand | NodeKind::Fixed => {}
         }
     }
-    steps
+    fast.unwrap_or(steps)
 }

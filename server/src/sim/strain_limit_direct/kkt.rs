@@ -1,0 +1,334 @@
+//! The projection's fast path: Newton's method on its optimality (KKT) conditions, with the
+//! multipliers as unknowns beside the positions.
+//!
+//! For the pulling (active) segments `A` the projection's solution satisfies
+//! `M (x - x~) + J^T lambda = 0` and `C_A(x) = 0` (`J` the segments' length gradients, rows
+//! `-n_s` at node `s` and `n_s` at `s + 1`), with `lambda_A >= 0` and the other segments within
+//! their limits. One Newton step solves
+//!
+//! `[M + G, J^T; J, 0] [dx; dlambda] = -[M (x - x~) + J^T lambda; C]`,
+//!
+//! `G = sum_s lambda_s / len_s (I - n_s n_s^T)` coupling the two nodes of each segment (the
+//! Hessian of `lambda C`, the geometric stiffness). Ordering the unknowns
+//! `(dlambda_(i-1), dx_i)` node by node makes the matrix block tridiagonal with 4 x 4 blocks,
+//! solved in O(n) by block elimination from the hand. Every pivot is invertible: its 3 x 3 part
+//! is positive definite and its multiplier part has a negative Schur complement (the matrix is
+//! a saddle point one with a positive definite `M + G`).
+//!
+//! Near the solution the steps converge quadratically. From the last step's multipliers and the
+//! positions after eq. 4.10 a kite line at 60 Hz needs one or two of them, where the augmented
+//! Lagrangian form needs about five: its multiplier updates converge only linearly. The solution
+//! is the same (the projection is a convex problem with one minimiser), so this path only
+//! decides how fast it is found; when it does not converge within [`MAX_STEPS`] (a slack segment
+//! pulled tight, a node moved far, a reel) the caller falls back to the augmented Lagrangian.
+
+use glam::DVec3;
+
+use super::{Problem, Sym3};
+
+/// Newton steps (exact and chord) before the fast path gives up.
+const MAX_STEPS: usize = 4;
+
+/// After one exact Newton step the next ones reuse its factors (chord steps, a third of the
+/// cost) while each moves the nodes less than this fraction of the step before.
+const CHORD_CONTRACTION: f64 = 0.1;
+
+/// A segment, kept at its far node: `seg[i]` joins nodes `i - 1` and `i` (`seg[0]` and the
+/// ones past the limited segments are inactive sentinels).
+#[derive(Default, Clone, Copy)]
+struct Seg {
+    /// Unit direction from node `i - 1` to `i`, at the positions last evaluated.
+    nrm: DVec3,
+    inv_len: f64,
+    /// `C = len - l_max`, m.
+    c: f64,
+    /// The multiplier, kg m (0 when inactive).
+    lam: f64,
+    /// Pulling: its constraint is an equation of the Newton step.
+    active: bool,
+    /// Whether it can be active at all (one of its nodes is not kinematic).
+    movable: bool,
+}
+
+/// Per-node factors of one elimination: the pivot `S_i = [s, w^T; w, K']` of the unknowns
+/// `(dlambda_(i-1), dx_i)` after the nodes before it are eliminated, and the segment before the
+/// node as the matrix saw it.
+#[derive(Default, Clone, Copy)]
+struct Factor {
+    /// `K'^-1`.
+    kinv: Sym3,
+    /// The position part of `S_i^-1`, `E_i = K'^-1 + z z^T / sigma`.
+    e: Sym3,
+    /// `K'^-1 w` (zero without a multiplier unknown before the node).
+    z: DVec3,
+    /// `s - w^T K'^-1 w`, the multiplier's Schur complement (negative; 0 without one).
+    sigma: f64,
+    /// The direction and the geometric stiffness `a` (of `a (I - n n^T)`, kg) of the segment
+    /// before the node.
+    nrm: DVec3,
+    stiff: f64,
+}
+
+/// Working arrays of the fast path.
+#[derive(Default)]
+pub(super) struct KktScratch {
+    seg: Vec<Seg>,
+    factor: Vec<Factor>,
+    /// The forward-eliminated solution, multiplier and position parts.
+    y_lambda: Vec<f64>,
+    y_x: Vec<DVec3>,
+}
+
+fn sized<T: Clone + Default>(v: &mut Vec<T>, len: usize) -> &mut [T] {
+    if v.len() != len {
+        v.clear();
+        v.resize(len, T::default());
+    }
+    &mut v[..]
+}
+
+/// Solves the projection from `x` (the positions after eq. 4.10) and the warm multipliers
+/// `lambda`, writing the solution into both. Returns the Newton steps taken, or `None` (with
+/// `x` and `lambda` in an unspecified state) when it did not converge.
+///
+/// Converged: every active segment within `tol` of its limit, every other one no longer than
+/// its limit plus `tol`, no pulling multiplier negative, and the last Newton step moved no node
+/// further than `move_tol` (quadratic convergence: what remains is of the order of that step
+/// squared over a segment length).
+pub(super) fn solve(
+    prob: &Problem,
+    x: &mut [DVec3],
+    lambda: &mut [f64],
+    tol: f64,
+    move_tol: f64,
+    step_limit: f64,
+    w: &mut KktScratch,
+) -> Option<usize> {
+    let n = x.len();
+    let last = prob.l_max.len();
+    assert!(last < n && prob.x0.len() == n && prob.kinematic.len() == n);
+    let seg = sized(&mut w.seg, n + 1);
+    let factor = sized(&mut w.factor, n);
+    let y_lambda = sized(&mut w.y_lambda, n);
+    let y_x = sized(&mut w.y_x, n);
+    for (i, sg) in seg.iter_mut().enumerate() {
+        *sg = Seg::default();
+        if i >= 1 && i <= last {
+            sg.movable = !(prob.kinematic[i - 1] && prob.kinematic[i]);
+            sg.lam = lambda[i - 1].max(0.0);
+        }
+    }
+    evaluate(prob, x, seg);
+    warm_positions(prob, x, seg, step_limit);
+    for sg in seg.iter_mut() {
+        // a nearly taut segment starts active too: otherwise a stretched neighbour is brought
+        // back by stretching it, one Newton step per segment
+        let taut = sg.c > -super::TAUT_FRACTION / sg.inv_len.max(1e-12);
+        sg.active = sg.movable && (sg.lam > 0.0 || taut);
+        if !sg.active {
+            sg.lam = 0.0;
+        }
+    }
+    let mut moved = f64::INFINITY;
+    let mut refactor = true;
+    for steps in 0..=MAX_STEPS {
+        // converged, or the active set to change
+        let mut changed = false;
+        let mut worst = 0.0f64;
+        for sg in seg.iter_mut().filter(|sg| sg.movable) {
+            if sg.active {
+                worst = worst.max(sg.c.abs());
+                if sg.lam < 0.0 {
+                    sg.active = false;
+                    sg.lam = 0.0;
+                    changed = true;
+                }
+            } else if sg.c > tol {
+                sg.active = true;
+                changed = true;
+            }
+        }
+        if !changed && worst <= tol && moved <= move_tol {
+            for (l, sg) in lambda.iter_mut().zip(&seg[1..]) {
+                *l = sg.lam;
+            }
+            return Some(steps);
+        }
+        if steps == MAX_STEPS {
+            break;
+        }
+        if changed || refactor {
+            factor_matrix(prob, seg, factor);
+        }
+        let before = moved;
+        moved = step(prob, x, seg, factor, y_lambda, y_x);
+        if !moved.is_finite() || moved > step_limit {
+            return None;
+        }
+        // a chord step that does not contract well asks for a fresh matrix next time
+        refactor = !(changed || refactor) && moved > CHORD_CONTRACTION * before;
+        evaluate(prob, x, seg);
+    }
+    None
+}
+
+/// Moves each body's node by the warm multipliers' impulse, `x = x~ - M^-1 J^T lambda`: in
+/// steady flight that repeats the last step's correction, a body's predicted move of some
+/// centimetres against its line, so that Newton starts near the solution. (Line nodes stay: the
+/// same for a node of a fraction of a gram amplifies the directions' small changes to metres.)
+/// A body stays when the move would exceed `step_limit`.
+fn warm_positions(prob: &Problem, x: &mut [DVec3], seg: &mut [Seg], step_limit: f64) {
+    let n = x.len();
+    for i in 0..n {
+        if !prob.body[i] || prob.kinematic[i] {
+            continue;
+        }
+        let p = -seg[i].lam * seg[i].nrm + seg[i + 1].lam * seg[i + 1].nrm;
+        let d = prob.mass[i].inverse().apply(p);
+        if d.length() <= step_limit {
+            x[i] += d;
+            for s in [i, i + 1] {
+                if s >= 1 && s < n {
+                    eval_seg(prob, x, &mut seg[s], s);
+                }
+            }
+        }
+    }
+}
+
+#[inline(always)]
+fn eval_seg(prob: &Problem, x: &[DVec3], sg: &mut Seg, i: usize) {
+    if !sg.movable {
+        return;
+    }
+    let d = x[i] - x[i - 1];
+    let len = d.length();
+    let inv_len = 1.0 / len.max(1e-12);
+    sg.nrm = d * inv_len;
+    sg.inv_len = inv_len;
+    sg.c = len - (1.0 + prob.max_strain) * prob.l_max[i - 1] as f64;
+}
+
+/// Segment directions, inverse lengths and constraint values at `x`.
+fn evaluate(prob: &Problem, x: &[DVec3], seg: &mut [Seg]) {
+    let last = prob.l_max.len();
+    for (i, sg) in seg.iter_mut().enumerate().take(last + 1).skip(1) {
+        eval_seg(prob, x, sg, i);
+    }
+}
+
+/// Factors the KKT matrix at the segments last evaluated (module doc): the pivots' inverses,
+/// node by node from the hand.
+fn factor_matrix(prob: &Problem, seg: &[Seg], factor: &mut [Factor]) {
+    let mut prev_e = Sym3::default();
+    for (i, f) in factor.iter_mut().enumerate() {
+        let (sb, sa) = (&seg[i], &seg[i + 1]);
+        *f = Factor::default();
+        // geometric stiffness: a pull only (a push would make M + G indefinite; the active set
+        // drops such a segment next step)
+        let a = if sb.active {
+            sb.lam.max(0.0) * sb.inv_len
+        } else {
+            0.0
+        };
+        f.nrm = sb.nrm;
+        f.stiff = a;
+        if prob.kinematic[i] {
+            if sb.active {
+                // the multiplier alone: its pivot is -n^T E n
+                f.sigma = -sb.nrm.dot(prev_e.apply(sb.nrm));
+            }
+            prev_e = Sym3::default();
+            continue;
+        }
+        // K = M + G of both segments
+        let mut k = prob.mass[i];
+        if sa.active {
+            let a_after = sa.lam.max(0.0) * sa.inv_len;
+            k.add_iso_rank1(a_after, -a_after, sa.nrm);
+        }
+        if sb.active {
+            let nr = sb.nrm;
+            k.add_iso_rank1(a, -a, nr);
+            let u = prev_e.apply(nr);
+            let nu = nr.dot(u);
+            // K' = K - a^2 P E P, w = n - a P u (P = I - n n^T)
+            k.sub(&prev_e.project_out(nr, u, nu).scaled(a * a));
+            let wv = nr - a * (u - nu * nr);
+            let kinv = k.inverse();
+            let z = kinv.apply(wv);
+            let sigma = -nu - wv.dot(z);
+            f.kinv = kinv;
+            f.z = z;
+            f.sigma = sigma;
+            f.e = kinv;
+            f.e.add_outer(z, 1.0 / sigma);
+        } else {
+            f.kinv = k.inverse();
+            f.e = f.kinv;
+        }
+        prev_e = f.e;
+    }
+}
+
+/// One step with the matrix last factored, for the residuals at `x` (the segments last
+/// evaluated there): the exact Newton step right after [`factor_matrix`], a chord step (the
+/// older matrix, the new residuals) otherwise. Moves `x` and the multipliers; returns the
+/// largest move of a node, m.
+fn step(
+    prob: &Problem,
+    x: &mut [DVec3],
+    seg: &mut [Seg],
+    factor: &[Factor],
+    y_lambda: &mut [f64],
+    y_x: &mut [DVec3],
+) -> f64 {
+    let n = x.len();
+    let mut prev_y = DVec3::ZERO;
+    for i in 0..n {
+        let (sb, sa) = (&seg[i], &seg[i + 1]);
+        let f = &factor[i];
+        // the constraint's row: -C, less what the elimination carried from node i - 1
+        let beta = -sb.c + f.nrm.dot(prev_y);
+        if prob.kinematic[i] {
+            y_lambda[i] = if sb.active { beta / f.sigma } else { 0.0 };
+            y_x[i] = DVec3::ZERO;
+            prev_y = DVec3::ZERO;
+            continue;
+        }
+        // the node's row: -r, r = M (x - x~) + J^T lambda at the current directions
+        let r = prob.mass_times(i, x[i] - prob.x0[i]) + sb.lam * sb.nrm - sa.lam * sa.nrm;
+        let y = if sb.active {
+            let nr = f.nrm;
+            let c = f.stiff * (prev_y - nr.dot(prev_y) * nr) - r;
+            let yl = (beta - f.z.dot(c)) / f.sigma;
+            y_lambda[i] = yl;
+            f.kinv.apply(c) - yl * f.z
+        } else {
+            f.kinv.apply(-r)
+        };
+        y_x[i] = y;
+        prev_y = y;
+    }
+    // back substitution: u_i = y_i + S_i^-1 [0; q], q = n_i dlambda_i + a_i P_i dx_(i+1)
+    let mut q = DVec3::ZERO;
+    let mut moved = 0.0f64;
+    for i in (0..n).rev() {
+        let f = &factor[i];
+        let sb = &mut seg[i];
+        let (dx, dl) = if prob.kinematic[i] {
+            (DVec3::ZERO, y_lambda[i])
+        } else {
+            (y_x[i] + f.e.apply(q), y_lambda[i] - f.z.dot(q) / f.sigma)
+        };
+        x[i] += dx;
+        moved = moved.max(dx.length_squared());
+        q = if sb.active {
+            sb.lam += dl;
+            dl * f.nrm + f.stiff * (dx - f.nrm.dot(dx) * f.nrm)
+        } else {
+            DVec3::ZERO
+        };
+    }
+    moved.sqrt()
+}
