@@ -219,6 +219,11 @@ pub struct Line {
     /// Impulse of each segment in the last step's strain limiting, kg m (CSM's direct
     /// projection: the warm start of the next step's multipliers; zero otherwise).
     pub segment_impulses_kg_m: Vec<f64>,
+    /// How far the last step's strain limiting moved each node, m (CSM's direct projection: the
+    /// next step's first guess; zero otherwise).
+    pub projection_shift_m: Vec<Vec3>,
+    /// CSM's direct projection: its last factored Newton matrix, reused by the next steps.
+    pub projection_factors: super::strain_limit_direct::Factors,
 }
 
 impl Line {
@@ -249,6 +254,8 @@ impl Line {
             tension_end_n: 0.0,
             segment_tensions_n: vec![0.0; n_seg],
             segment_impulses_kg_m: vec![0.0; n_seg],
+            projection_shift_m: vec![Vec3::ZERO; n_seg + 1],
+            projection_factors: Default::default(),
         };
         for i in 0..=n_seg {
             line.masses[i] = line.node_mass(i);
@@ -324,6 +331,8 @@ impl Line {
             self.segment_tensions_n.insert(0, t);
             let p = self.segment_impulses_kg_m[0];
             self.segment_impulses_kg_m.insert(0, p);
+            let d = self.projection_shift_m[1];
+            self.projection_shift_m.insert(1, d);
             shift += 1;
         }
         // merge the first segment into the second while it is too short
@@ -331,6 +340,7 @@ impl Line {
             let short = self.rest_lengths.remove(0);
             self.segment_tensions_n.remove(0);
             self.segment_impulses_kg_m.remove(0);
+            self.projection_shift_m.remove(1);
             self.rest_lengths[0] += short;
             self.positions.remove(1);
             self.velocities.remove(1);

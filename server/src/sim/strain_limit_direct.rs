@@ -60,6 +60,8 @@ use super::string_csm::NodeKind;
 
 mod kkt;
 
+pub use kkt::Factors;
+
 /// Newton steps at most.
 const MAX_ITERATIONS: usize = 60;
 
@@ -464,6 +466,7 @@ pub(crate) fn project(
         .any(|(p, l0)| ((p[1] - p[0]).length() as f64) > (1.0 + max_strain) * *l0 as f64 + tol);
     if !stretched {
         line.segment_impulses_kg_m.fill(0.0);
+        line.projection_shift_m.fill(glam::Vec3::ZERO);
         return 0;
     }
 
@@ -529,10 +532,14 @@ pub(crate) fn project(
     };
 
     w.lambda_warm.clone_from(lambda);
+    let shift = &line.projection_shift_m;
+    let guess = (shift.len() == n).then_some(&shift[..]);
     let fast = kkt::solve(
         &prob,
         x,
         lambda,
+        guess,
+        &mut line.projection_factors,
         tol,
         KKT_MOVE_FRACTION * tol,
         step_limit,
@@ -584,6 +591,11 @@ pub(crate) fn project(
 
     if line.segment_impulses_kg_m.len() >= last {
         line.segment_impulses_kg_m[..last].copy_from_slice(lambda);
+    }
+    if line.projection_shift_m.len() == n {
+        for (d, (xi, x0)) in line.projection_shift_m.iter_mut().zip(x.iter().zip(&w.x0)) {
+            *d = (*xi - *x0).as_vec3();
+        }
     }
     for (i, kind) in kinds.iter().enumerate() {
         match *kind {

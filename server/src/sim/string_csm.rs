@@ -246,7 +246,10 @@ fn step_in(
                 for (l, p) in links.iter_mut().zip(saved_impulses.iter()) {
                     l.positional_impulse = *p;
                 }
-                line.segment_impulses_kg_m.fill(0.0); // no warm start from a broken step
+                // no warm start from a broken step
+                line.segment_impulses_kg_m.fill(0.0);
+                line.projection_shift_m.fill(Vec3::ZERO);
+                line.projection_factors = Default::default();
                 sweep_strain_limit(line, kinds, links, last_limited);
             }
         }

@@ -22,7 +22,7 @@
 //! decides how fast it is found; when it does not converge within [`MAX_STEPS`] (a slack segment
 //! pulled tight, a node moved far, a reel) the caller falls back to the augmented Lagrangian.
 
-use glam::DVec3;
+use glam::{DVec3, Vec3};
 
 use super::{Problem, Sym3};
 
@@ -53,7 +53,7 @@ struct Seg {
 /// Per-node factors of one elimination: the pivot `S_i = [s, w^T; w, K']` of the unknowns
 /// `(dlambda_(i-1), dx_i)` after the nodes before it are eliminated, and the segment before the
 /// node as the matrix saw it.
-#[derive(Default, Clone, Copy)]
+#[derive(Debug, Default, Clone, Copy)]
 struct Factor {
     /// `K'^-1`.
     kinv: Sym3,
@@ -67,13 +67,30 @@ struct Factor {
     /// before the node.
     nrm: DVec3,
     stiff: f64,
+    /// Whether the segment before was active, and the node kinematic, when factored.
+    active: bool,
+    kinematic: bool,
 }
+
+/// A line's last factored Newton matrix, kept with the line: the next step's chord steps reuse
+/// it while the line's directions and pulls are close to the ones it was made with, which in
+/// steady flight saves the factoring (the larger half of a Newton step's cost). It decides only
+/// how fast the projection converges, not to what.
+#[derive(Debug, Default, Clone)]
+pub struct Factors(Vec<Factor>);
+
+/// The kept factors are reused while no active segment's geometric stiffness differs by more
+/// than this fraction from the one they were made with...
+const REUSE_STIFFNESS: f64 = 0.1;
+
+/// ... and no segment has turned by more than this angle (its cosine), about 0.05 rad. (The
+/// chord steps' contraction is of the order of the matrix's relative change.)
+const REUSE_COS: f64 = 0.99875;
 
 /// Working arrays of the fast path.
 #[derive(Default)]
 pub(super) struct KktScratch {
     seg: Vec<Seg>,
-    factor: Vec<Factor>,
     /// The forward-eliminated solution, multiplier and position parts.
     y_lambda: Vec<f64>,
     y_x: Vec<DVec3>,
@@ -99,6 +116,8 @@ pub(super) fn solve(
     prob: &Problem,
     x: &mut [DVec3],
     lambda: &mut [f64],
+    guess: Option<&[Vec3]>,
+    factors: &mut Factors,
     tol: f64,
     move_tol: f64,
     step_limit: f64,
@@ -108,7 +127,6 @@ pub(super) fn solve(
     let last = prob.l_max.len();
     assert!(last < n && prob.x0.len() == n && prob.kinematic.len() == n);
     let seg = sized(&mut w.seg, n + 1);
-    let factor = sized(&mut w.factor, n);
     let y_lambda = sized(&mut w.y_lambda, n);
     let y_x = sized(&mut w.y_x, n);
     for (i, sg) in seg.iter_mut().enumerate() {
@@ -118,8 +136,16 @@ pub(super) fn solve(
             sg.lam = lambda[i - 1].max(0.0);
         }
     }
-    evaluate(prob, x, seg);
-    warm_positions(prob, x, seg, step_limit);
+    match guess {
+        Some(shift) => {
+            shifted_positions(prob, x, shift, step_limit);
+            evaluate(prob, x, seg);
+        }
+        None => {
+            evaluate(prob, x, seg);
+            warm_positions(prob, x, seg, step_limit);
+        }
+    }
     for sg in seg.iter_mut() {
         // a nearly taut segment starts active too: otherwise a stretched neighbour is brought
         // back by stretching it, one Newton step per segment
@@ -129,8 +155,12 @@ pub(super) fn solve(
             sg.lam = 0.0;
         }
     }
+    let factor = &mut factors.0;
+    let mut refactor = !reusable(prob, seg, factor);
+    if refactor {
+        sized(factor, n);
+    }
     let mut moved = f64::INFINITY;
-    let mut refactor = true;
     for steps in 0..=MAX_STEPS {
         // converged, or the active set to change
         let mut changed = false;
@@ -172,6 +202,26 @@ pub(super) fn solve(
     None
 }
 
+/// Moves every node that is not kinematic by the last step's projection move: in steady
+/// flight the projection repeats itself (the kite's predicted move of some centimetres
+/// against its line, the line's weight and drag), so Newton starts near the solution. Left
+/// where they are when a node would move further than `step_limit`.
+fn shifted_positions(prob: &Problem, x: &mut [DVec3], shift: &[Vec3], step_limit: f64) {
+    let far = shift
+        .iter()
+        .zip(prob.kinematic)
+        .filter(|(_, k)| !**k)
+        .fold(0.0f32, |m, (d, _)| m.max(d.length_squared()));
+    if (far as f64).sqrt() > step_limit {
+        return;
+    }
+    for ((xi, d), k) in x.iter_mut().zip(shift).zip(prob.kinematic) {
+        if !*k {
+            *xi += d.as_dvec3();
+        }
+    }
+}
+
 /// Moves each body's node by the warm multipliers' impulse, `x = x~ - M^-1 J^T lambda`: in
 /// steady flight that repeats the last step's correction, a body's predicted move of some
 /// centimetres against its line, so that Newton starts near the solution. (Line nodes stay: the
@@ -210,6 +260,7 @@ fn eval_seg(prob: &Problem, x: &[DVec3], sg: &mut Seg, i: usize) {
 }
 
 /// Segment directions, inverse lengths and constraint values at `x`.
+#[inline(never)]
 fn evaluate(prob: &Problem, x: &[DVec3], seg: &mut [Seg]) {
     let last = prob.l_max.len();
     for (i, sg) in seg.iter_mut().enumerate().take(last + 1).skip(1) {
@@ -217,8 +268,23 @@ fn evaluate(prob: &Problem, x: &[DVec3], seg: &mut [Seg]) {
     }
 }
 
+/// Whether `factor` was made for this line's nodes and active set, at directions and pulls
+/// close to the present ones.
+fn reusable(prob: &Problem, seg: &[Seg], factor: &[Factor]) -> bool {
+    factor.len() == prob.x0.len()
+        && factor.iter().enumerate().all(|(i, f)| {
+            let sb = &seg[i];
+            f.kinematic == prob.kinematic[i]
+                && f.active == sb.active
+                && (!sb.active
+                    || ((sb.lam * sb.inv_len - f.stiff).abs() <= REUSE_STIFFNESS * f.stiff
+                        && sb.nrm.dot(f.nrm) >= REUSE_COS))
+        })
+}
+
 /// Factors the KKT matrix at the segments last evaluated (module doc): the pivots' inverses,
 /// node by node from the hand.
+#[inline(never)]
 fn factor_matrix(prob: &Problem, seg: &[Seg], factor: &mut [Factor]) {
     let mut prev_e = Sym3::default();
     for (i, f) in factor.iter_mut().enumerate() {
@@ -233,6 +299,8 @@ fn factor_matrix(prob: &Problem, seg: &[Seg], factor: &mut [Factor]) {
         };
         f.nrm = sb.nrm;
         f.stiff = a;
+        f.active = sb.active;
+        f.kinematic = prob.kinematic[i];
         if prob.kinematic[i] {
             if sb.active {
                 // the multiplier alone: its pivot is -n^T E n
@@ -275,6 +343,7 @@ fn factor_matrix(prob: &Problem, seg: &[Seg], factor: &mut [Factor]) {
 /// evaluated there): the exact Newton step right after [`factor_matrix`], a chord step (the
 /// older matrix, the new residuals) otherwise. Moves `x` and the multipliers; returns the
 /// largest move of a node, m.
+#[inline(never)]
 fn step(
     prob: &Problem,
     x: &mut [DVec3],
