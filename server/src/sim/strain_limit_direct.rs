@@ -442,17 +442,19 @@ struct Work<'a> {
 }
 
 /// Projects segments `0..last` of `line` to their limits (see the module doc), adding each
-/// body's share to its `positional_impulse`. Returns the Newton steps taken.
+/// body's share to its `positional_impulse`. Returns the Newton steps taken, or `None` when
+/// the result is broken (a non-finite node, a segment longer than 1.5 rest lengths), and then
+/// leaves the line and the bodies as they were.
 pub(crate) fn project(
     line: &mut Line,
     kinds: &[NodeKind],
     links: &mut [BodyLink],
     last: usize,
     w: &mut ProjectionScratch,
-) -> usize {
+) -> Option<usize> {
     let n = line.positions.len();
     if last == 0 || n < 2 {
-        return 0;
+        return Some(0);
     }
     let max_strain = line.params.csm.max_strain.max(0.0) as f64;
     let tol = CONVERGED_FRACTION * line.params.segment_length_m as f64;
@@ -463,17 +465,19 @@ pub(crate) fn project(
     let stretched = line.positions[..last + 1]
         .windows(2)
         .zip(l_max)
-        .any(|(p, l0)| ((p[1] - p[0]).length() as f64) > (1.0 + max_strain) * *l0 as f64 + tol);
+        .any(|(p, l0)| {
+            let limit = (1.0 + max_strain) * *l0 as f64 + tol;
+            ((p[1] - p[0]).length_squared() as f64) > limit * limit
+        });
     if !stretched {
         line.segment_impulses_kg_m.fill(0.0);
         line.projection_shift_m.fill(glam::Vec3::ZERO);
-        return 0;
+        return Some(0);
     }
 
     w.x0.clear();
     w.x0.extend(line.positions.iter().map(|p| p.as_dvec3()));
     w.x.clone_from(&w.x0);
-    w.xt.clone_from(&w.x0);
     let mass = sized(&mut w.mass, n);
     let kinematic = sized(&mut w.kinematic, n);
     let body = sized(&mut w.body, n);
@@ -548,6 +552,7 @@ pub(crate) fn project(
     let mut steps = 0;
     let mut phi = 0.0;
     if fast.is_none() {
+        xt.clone_from(&w.x0);
         x.copy_from_slice(&w.x0);
         lambda.copy_from_slice(&w.lambda_warm);
         phi = prob.evaluate(x, lambda, seg);
@@ -589,6 +594,20 @@ pub(crate) fn project(
         }
     }
 
+    // A broken result (the projection in its earlier, diagonal form left such on long pinned
+    // lines) is not written: the caller falls back to the thesis' sweeps. The fast path leaves
+    // every segment within its limit, so only its finiteness is in doubt.
+    let broken = if fast.is_some() {
+        !x.iter().map(|p| p.x + p.y + p.z).sum::<f64>().is_finite()
+    } else {
+        x.windows(2).zip(&line.rest_lengths).any(|(p, l0)| {
+            let d = (p[1] - p[0]).length();
+            !d.is_finite() || d > 1.5 * *l0 as f64
+        })
+    };
+    if broken {
+        return None;
+    }
     if line.segment_impulses_kg_m.len() >= last {
         line.segment_impulses_kg_m[..last].copy_from_slice(lambda);
     }
@@ -609,5 +628,5 @@ pub(crate) fn project(
             NodeKind::Hand | NodeKind::Fixed => {}
         }
     }
-    fast.unwrap_or(steps)
+    Some(fast.unwrap_or(steps))
 }

@@ -119,8 +119,6 @@ struct StepScratch {
     v_old: Vec<Vec3>,
     goals: Vec<Vec3>,
     goal: GoalScratch,
-    saved: Vec<Vec3>,
-    saved_impulses: Vec<Vec3>,
     tensions: TensionScratch,
     projection: ProjectionScratch,
 }
@@ -154,8 +152,6 @@ fn step_in(
         v_old,
         goals,
         goal,
-        saved,
-        saved_impulses,
         tensions,
         projection,
     } = scratch;
@@ -227,25 +223,9 @@ fn step_in(
     };
     match line.params.csm.strain_limiting {
         StrainLimiting::Direct => {
-            saved.clone_from(&line.positions);
-            saved_impulses.clear();
-            saved_impulses.extend(links.iter().map(|l| l.positional_impulse));
-            project(line, kinds, links, last_limited, projection);
             // Should the projection leave a broken line (it did in its former, diagonal form on
             // long pinned lines), this step falls back to the thesis' sweeps.
-            let broken = line
-                .positions
-                .windows(2)
-                .zip(&line.rest_lengths)
-                .any(|(w, l0)| {
-                    let d = (w[1] - w[0]).length();
-                    !d.is_finite() || d > 1.5 * l0
-                });
-            if broken {
-                line.positions.copy_from_slice(saved);
-                for (l, p) in links.iter_mut().zip(saved_impulses.iter()) {
-                    l.positional_impulse = *p;
-                }
+            if project(line, kinds, links, last_limited, projection).is_none() {
                 // no warm start from a broken step
                 line.segment_impulses_kg_m.fill(0.0);
                 line.projection_shift_m.fill(Vec3::ZERO);

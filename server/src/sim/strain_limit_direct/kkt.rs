@@ -129,31 +129,26 @@ pub(super) fn solve(
     let seg = sized(&mut w.seg, n + 1);
     let y_lambda = sized(&mut w.y_lambda, n);
     let y_x = sized(&mut w.y_x, n);
+    if let Some(shift) = guess {
+        shifted_positions(prob, x, shift, step_limit);
+    }
+    // the segments at the first guess, and the active set to start from
     for (i, sg) in seg.iter_mut().enumerate() {
         *sg = Seg::default();
-        if i >= 1 && i <= last {
-            sg.movable = !(prob.kinematic[i - 1] && prob.kinematic[i]);
-            sg.lam = lambda[i - 1].max(0.0);
+        if i == 0 || i > last {
+            continue;
         }
-    }
-    match guess {
-        Some(shift) => {
-            shifted_positions(prob, x, shift, step_limit);
-            evaluate(prob, x, seg);
-        }
-        None => {
-            evaluate(prob, x, seg);
-            warm_positions(prob, x, seg, step_limit);
-        }
-    }
-    for sg in seg.iter_mut() {
+        sg.movable = !(prob.kinematic[i - 1] && prob.kinematic[i]);
+        eval_seg(prob, x, sg, i);
         // a nearly taut segment starts active too: otherwise a stretched neighbour is brought
         // back by stretching it, one Newton step per segment
-        let taut = sg.c > -super::TAUT_FRACTION / sg.inv_len.max(1e-12);
-        sg.active = sg.movable && (sg.lam > 0.0 || taut);
-        if !sg.active {
-            sg.lam = 0.0;
-        }
+        let taut = sg.c > -super::TAUT_FRACTION * prob.l_max[i - 1] as f64;
+        let lam = lambda[i - 1].max(0.0);
+        sg.active = sg.movable && (lam > 0.0 || taut);
+        sg.lam = if sg.active { lam } else { 0.0 };
+    }
+    if guess.is_none() {
+        warm_positions(prob, x, seg, step_limit);
     }
     let factor = &mut factors.0;
     let mut refactor = !reusable(prob, seg, factor);
@@ -161,45 +156,36 @@ pub(super) fn solve(
         sized(factor, n);
     }
     let mut moved = f64::INFINITY;
-    for steps in 0..=MAX_STEPS {
-        // converged, or the active set to change
-        let mut changed = false;
-        let mut worst = 0.0f64;
-        for sg in seg.iter_mut().filter(|sg| sg.movable) {
-            if sg.active {
-                worst = worst.max(sg.c.abs());
-                if sg.lam < 0.0 {
-                    sg.active = false;
-                    sg.lam = 0.0;
-                    changed = true;
-                }
-            } else if sg.c > tol {
-                sg.active = true;
-                changed = true;
-            }
-        }
-        if !changed && worst <= tol && moved <= move_tol {
-            for (l, sg) in lambda.iter_mut().zip(&seg[1..]) {
-                *l = sg.lam;
-            }
-            return Some(steps);
-        }
-        if steps == MAX_STEPS {
-            break;
-        }
+    let mut changed = false;
+    for steps in 1..=MAX_STEPS {
         if changed || refactor {
             factor_matrix(prob, seg, factor);
         }
         let before = moved;
-        moved = step(prob, x, seg, factor, y_lambda, y_x);
+        let out = step(prob, x, seg, factor, y_lambda, y_x, tol);
+        moved = out.moved;
         if !moved.is_finite() || moved > step_limit {
             return None;
         }
         // a chord step that does not contract well asks for a fresh matrix next time
         refactor = !(changed || refactor) && moved > CHORD_CONTRACTION * before;
-        evaluate(prob, x, seg);
+        changed = out.changed;
+        if !changed && out.worst <= tol && moved <= move_tol {
+            for (l, sg) in lambda.iter_mut().zip(&seg[1..]) {
+                *l = sg.lam;
+            }
+            return Some(steps);
+        }
     }
     None
+}
+
+/// What a step left: its largest move of a node (m), the largest constraint error of an active
+/// segment at the new positions (m), and whether the active set changed there.
+struct StepOutcome {
+    moved: f64,
+    worst: f64,
+    changed: bool,
 }
 
 /// Moves every node that is not kinematic by the last step's projection move: in steady
@@ -259,15 +245,6 @@ fn eval_seg(prob: &Problem, x: &[DVec3], sg: &mut Seg, i: usize) {
     sg.c = len - (1.0 + prob.max_strain) * prob.l_max[i - 1] as f64;
 }
 
-/// Segment directions, inverse lengths and constraint values at `x`.
-#[inline(never)]
-fn evaluate(prob: &Problem, x: &[DVec3], seg: &mut [Seg]) {
-    let last = prob.l_max.len();
-    for (i, sg) in seg.iter_mut().enumerate().take(last + 1).skip(1) {
-        eval_seg(prob, x, sg, i);
-    }
-}
-
 /// Whether `factor` was made for this line's nodes and active set, at directions and pulls
 /// close to the present ones.
 fn reusable(prob: &Problem, seg: &[Seg], factor: &[Factor]) -> bool {
@@ -284,7 +261,6 @@ fn reusable(prob: &Problem, seg: &[Seg], factor: &[Factor]) -> bool {
 
 /// Factors the KKT matrix at the segments last evaluated (module doc): the pivots' inverses,
 /// node by node from the hand.
-#[inline(never)]
 fn factor_matrix(prob: &Problem, seg: &[Seg], factor: &mut [Factor]) {
     let mut prev_e = Sym3::default();
     for (i, f) in factor.iter_mut().enumerate() {
@@ -341,9 +317,9 @@ fn factor_matrix(prob: &Problem, seg: &[Seg], factor: &mut [Factor]) {
 
 /// One step with the matrix last factored, for the residuals at `x` (the segments last
 /// evaluated there): the exact Newton step right after [`factor_matrix`], a chord step (the
-/// older matrix, the new residuals) otherwise. Moves `x` and the multipliers; returns the
-/// largest move of a node, m.
-#[inline(never)]
+/// older matrix, the new residuals) otherwise. Moves `x` and the multipliers, evaluates the
+/// segments at the new positions and updates the active set there: a pulling segment that
+/// pushes leaves it, a slack one stretched past `tol` joins it.
 fn step(
     prob: &Problem,
     x: &mut [DVec3],
@@ -351,7 +327,8 @@ fn step(
     factor: &[Factor],
     y_lambda: &mut [f64],
     y_x: &mut [DVec3],
-) -> f64 {
+    tol: f64,
+) -> StepOutcome {
     let n = x.len();
     let mut prev_y = DVec3::ZERO;
     for i in 0..n {
@@ -379,25 +356,46 @@ fn step(
         y_x[i] = y;
         prev_y = y;
     }
-    // back substitution: u_i = y_i + S_i^-1 [0; q], q = n_i dlambda_i + a_i P_i dx_(i+1)
+    // back substitution, u_i = y_i + S_i^-1 [0; q] with q = n_i dlambda_i + a_i P_i dx_(i+1);
+    // once node i has moved, segment i + 1 (nodes i and i + 1) is at its new positions
     let mut q = DVec3::ZERO;
-    let mut moved = 0.0f64;
+    let mut out = StepOutcome {
+        moved: 0.0,
+        worst: 0.0,
+        changed: false,
+    };
     for i in (0..n).rev() {
         let f = &factor[i];
-        let sb = &mut seg[i];
         let (dx, dl) = if prob.kinematic[i] {
             (DVec3::ZERO, y_lambda[i])
         } else {
             (y_x[i] + f.e.apply(q), y_lambda[i] - f.z.dot(q) / f.sigma)
         };
         x[i] += dx;
-        moved = moved.max(dx.length_squared());
+        out.moved = out.moved.max(dx.length_squared());
+        let sb = &mut seg[i];
         q = if sb.active {
             sb.lam += dl;
             dl * f.nrm + f.stiff * (dx - f.nrm.dot(dx) * f.nrm)
         } else {
             DVec3::ZERO
         };
+        let sa = &mut seg[i + 1];
+        if sa.movable {
+            eval_seg(prob, x, sa, i + 1);
+            if sa.active {
+                out.worst = out.worst.max(sa.c.abs());
+                if sa.lam < 0.0 {
+                    sa.active = false;
+                    sa.lam = 0.0;
+                    out.changed = true;
+                }
+            } else if sa.c > tol {
+                sa.active = true;
+                out.changed = true;
+            }
+        }
     }
-    moved.sqrt()
+    out.moved = out.moved.sqrt();
+    out
 }
