@@ -214,7 +214,8 @@ pub struct Line {
     /// Tension at the far end, N (the kite end, or the fixed point).
     pub tension_end_n: f32,
     /// Tension of each segment at the last step, N, where the method estimates it (CSM: the
-    /// least-squares string fit of the nodes' motion, `segment_tensions`). Zero otherwise.
+    /// least-squares string fit of the nodes' motion, `segment_tensions`, for a line with no
+    /// body at its far end). Zero otherwise.
     pub segment_tensions_n: Vec<f32>,
     /// Impulse of each segment in the last step's strain limiting, kg m (CSM's direct
     /// projection: the warm start of the next step's multipliers; zero otherwise).

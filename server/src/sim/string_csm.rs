@@ -274,7 +274,8 @@ fn sweep_strain_limit(line: &mut Line, kinds: &[NodeKind], links: &mut [BodyLink
 /// kite its pull). With a fixed end the same balance is split between pulls along the two end
 /// segments (+1.6 % on `line-catenary`). The per-segment tensions (`Line::segment_tensions_n`)
 /// are the least-squares string fit of the motion ([`segment_tensions`](super::line::segment_tensions)), which node jitter
-/// biases low (7 to 28 % on pinned catenaries).
+/// biases low (7 to 28 % on pinned catenaries); they are fitted only for a line without a body
+/// at its far end (zero otherwise), whose end tension is that body's pull.
 fn report_tensions(
     line: &mut Line,
     kinds: &[NodeKind],
@@ -297,9 +298,20 @@ fn report_tensions(
     residual.extend(
         (0..n).map(|i| (line.masses[i] * inv_dt) * (line.velocities[i] - v_old[i]) - forces[i]),
     );
-    // (the projection's summed multipliers are no tension: between two fixed points the line's
-    // uniform pull was nearly free under the former diagonal geometric stiffness, measured at
-    // 150 N on a 0.45 N catenary)
+    // A body on the last node feels the line only through its strain-limiting impulse (or the
+    // end spring), so its pull is the tension at that end, exactly: the string fit is needed
+    // only for a fixed or free far end. (The projection's summed multipliers are no tension:
+    // between two fixed points the line's uniform pull was nearly free under the former
+    // diagonal geometric stiffness, measured at 150 N on a 0.45 N catenary.)
+    let mut h: Vec3 = (0..n).filter(|i| free[*i]).map(|i| residual[i]).sum();
+    // the end spring's reaction is already among the forces on the line
+    h += links.iter().map(|l| l.positional_impulse).sum::<Vec3>() / (dt * dt);
+    if let Some(body) = links.iter().find(|l| l.node == n - 1) {
+        line.segment_tensions_n.fill(0.0);
+        line.filter_hand_tension(h.length(), dt);
+        line.tension_end_n = body.tension_n.max(0.0);
+        return;
+    }
     segment_tensions_into(
         &line.positions,
         residual,
@@ -308,9 +320,6 @@ fn report_tensions(
         &mut line.segment_tensions_n,
     );
     let t = &line.segment_tensions_n;
-    let mut h: Vec3 = (0..n).filter(|i| free[*i]).map(|i| residual[i]).sum();
-    // the end spring's reaction is already among the forces on the line
-    h += links.iter().map(|l| l.positional_impulse).sum::<Vec3>() / (dt * dt);
     let fixed_end = kinds.contains(&NodeKind::Fixed);
     let (hand, end) = if fixed_end {
         // The line's momentum balance with two unknown pulls along its end segments,
