@@ -57,12 +57,13 @@ struct Seg {
 struct Factor {
     /// `K'^-1`.
     kinv: Sym3,
-    /// The position part of `S_i^-1`, `E_i = K'^-1 + z z^T / sigma`.
+    /// The position part of `S_i^-1`, `E_i = K'^-1 + z z^T / sigma`, `sigma` below.
     e: Sym3,
     /// `K'^-1 w` (zero without a multiplier unknown before the node).
     z: DVec3,
-    /// `s - w^T K'^-1 w`, the multiplier's Schur complement (negative; 0 without one).
-    sigma: f64,
+    /// `1 / (s - w^T K'^-1 w)`, the inverse of the multiplier's Schur complement (negative; 0
+    /// without a multiplier).
+    inv_sigma: f64,
     /// The direction and the geometric stiffness `a` (of `a (I - n n^T)`, kg) of the segment
     /// before the node.
     nrm: DVec3,
@@ -129,29 +130,40 @@ pub(super) fn solve(
     let seg = sized(&mut w.seg, n + 1);
     let y_lambda = sized(&mut w.y_lambda, n);
     let y_x = sized(&mut w.y_x, n);
+    // The first guess: every node moved by the last step's projection move (zero for a
+    // kinematic node). In steady flight the projection repeats itself (the kite's predicted
+    // move of some centimetres against its line, the line's weight and drag), so Newton starts
+    // near the solution; a bad guess costs a large first step, which sends the projection to
+    // the fall-back.
     if let Some(shift) = guess {
-        shifted_positions(prob, x, shift, step_limit);
+        for (xi, d) in x.iter_mut().zip(shift) {
+            *xi += d.as_dvec3();
+        }
     }
-    // the segments at the first guess, and the active set to start from
+    // the segments at the first guess, the active set to start from, and whether the kept
+    // factors fit them
+    let factor = &mut factors.0;
+    let mut reusable = factor.len() == n;
     for (i, sg) in seg.iter_mut().enumerate() {
         *sg = Seg::default();
-        if i == 0 || i > last {
-            continue;
+        if i >= 1 && i <= last {
+            sg.movable = !(prob.kinematic[i - 1] && prob.kinematic[i]);
+            eval_seg(prob, x, sg, i);
+            // a nearly taut segment starts active too: otherwise a stretched neighbour is
+            // brought back by stretching it, one Newton step per segment
+            let taut = sg.c > -super::TAUT_FRACTION * prob.l_max[i - 1] as f64;
+            let lam = lambda[i - 1].max(0.0);
+            sg.active = sg.movable && (lam > 0.0 || taut);
+            sg.lam = if sg.active { lam } else { 0.0 };
         }
-        sg.movable = !(prob.kinematic[i - 1] && prob.kinematic[i]);
-        eval_seg(prob, x, sg, i);
-        // a nearly taut segment starts active too: otherwise a stretched neighbour is brought
-        // back by stretching it, one Newton step per segment
-        let taut = sg.c > -super::TAUT_FRACTION * prob.l_max[i - 1] as f64;
-        let lam = lambda[i - 1].max(0.0);
-        sg.active = sg.movable && (lam > 0.0 || taut);
-        sg.lam = if sg.active { lam } else { 0.0 };
+        if reusable && i < n {
+            reusable = fits(&factor[i], sg, prob.kinematic[i]);
+        }
     }
     if guess.is_none() {
         warm_positions(prob, x, seg, step_limit);
     }
-    let factor = &mut factors.0;
-    let mut refactor = !reusable(prob, seg, factor);
+    let mut refactor = !reusable;
     if refactor {
         sized(factor, n);
     }
@@ -186,26 +198,6 @@ struct StepOutcome {
     moved: f64,
     worst: f64,
     changed: bool,
-}
-
-/// Moves every node that is not kinematic by the last step's projection move: in steady
-/// flight the projection repeats itself (the kite's predicted move of some centimetres
-/// against its line, the line's weight and drag), so Newton starts near the solution. Left
-/// where they are when a node would move further than `step_limit`.
-fn shifted_positions(prob: &Problem, x: &mut [DVec3], shift: &[Vec3], step_limit: f64) {
-    let far = shift
-        .iter()
-        .zip(prob.kinematic)
-        .filter(|(_, k)| !**k)
-        .fold(0.0f32, |m, (d, _)| m.max(d.length_squared()));
-    if (far as f64).sqrt() > step_limit {
-        return;
-    }
-    for ((xi, d), k) in x.iter_mut().zip(shift).zip(prob.kinematic) {
-        if !*k {
-            *xi += d.as_dvec3();
-        }
-    }
 }
 
 /// Moves each body's node by the warm multipliers' impulse, `x = x~ - M^-1 J^T lambda`: in
@@ -245,18 +237,16 @@ fn eval_seg(prob: &Problem, x: &[DVec3], sg: &mut Seg, i: usize) {
     sg.c = len - (1.0 + prob.max_strain) * prob.l_max[i - 1] as f64;
 }
 
-/// Whether `factor` was made for this line's nodes and active set, at directions and pulls
-/// close to the present ones.
-fn reusable(prob: &Problem, seg: &[Seg], factor: &[Factor]) -> bool {
-    factor.len() == prob.x0.len()
-        && factor.iter().enumerate().all(|(i, f)| {
-            let sb = &seg[i];
-            f.kinematic == prob.kinematic[i]
-                && f.active == sb.active
-                && (!sb.active
-                    || ((sb.lam * sb.inv_len - f.stiff).abs() <= REUSE_STIFFNESS * f.stiff
-                        && sb.nrm.dot(f.nrm) >= REUSE_COS))
-        })
+/// Whether the kept factor of a node fits the segment before it and the node's kind: the same
+/// activity, and for an active segment a geometric stiffness and a direction close to the
+/// present ones.
+#[inline(always)]
+fn fits(f: &Factor, sb: &Seg, kinematic: bool) -> bool {
+    f.kinematic == kinematic
+        && f.active == sb.active
+        && (!sb.active
+            || ((sb.lam * sb.inv_len - f.stiff).abs() <= REUSE_STIFFNESS * f.stiff
+                && sb.nrm.dot(f.nrm) >= REUSE_COS))
 }
 
 /// Factors the KKT matrix at the segments last evaluated (module doc): the pivots' inverses,
@@ -280,7 +270,7 @@ fn factor_matrix(prob: &Problem, seg: &[Seg], factor: &mut [Factor]) {
         if prob.kinematic[i] {
             if sb.active {
                 // the multiplier alone: its pivot is -n^T E n
-                f.sigma = -sb.nrm.dot(prev_e.apply(sb.nrm));
+                f.inv_sigma = -1.0 / sb.nrm.dot(prev_e.apply(sb.nrm));
             }
             prev_e = Sym3::default();
             continue;
@@ -304,9 +294,9 @@ fn factor_matrix(prob: &Problem, seg: &[Seg], factor: &mut [Factor]) {
             let sigma = -nu - wv.dot(z);
             f.kinv = kinv;
             f.z = z;
-            f.sigma = sigma;
+            f.inv_sigma = 1.0 / sigma;
             f.e = kinv;
-            f.e.add_outer(z, 1.0 / sigma);
+            f.e.add_outer(z, f.inv_sigma);
         } else {
             f.kinv = k.inverse();
             f.e = f.kinv;
@@ -337,7 +327,7 @@ fn step(
         // the constraint's row: -C, less what the elimination carried from node i - 1
         let beta = -sb.c + f.nrm.dot(prev_y);
         if prob.kinematic[i] {
-            y_lambda[i] = if sb.active { beta / f.sigma } else { 0.0 };
+            y_lambda[i] = if sb.active { beta * f.inv_sigma } else { 0.0 };
             y_x[i] = DVec3::ZERO;
             prev_y = DVec3::ZERO;
             continue;
@@ -347,7 +337,7 @@ fn step(
         let y = if sb.active {
             let nr = f.nrm;
             let c = f.stiff * (prev_y - nr.dot(prev_y) * nr) - r;
-            let yl = (beta - f.z.dot(c)) / f.sigma;
+            let yl = (beta - f.z.dot(c)) * f.inv_sigma;
             y_lambda[i] = yl;
             f.kinv.apply(c) - yl * f.z
         } else {
@@ -369,7 +359,10 @@ fn step(
         let (dx, dl) = if prob.kinematic[i] {
             (DVec3::ZERO, y_lambda[i])
         } else {
-            (y_x[i] + f.e.apply(q), y_lambda[i] - f.z.dot(q) / f.sigma)
+            (
+                y_x[i] + f.e.apply(q),
+                y_lambda[i] - f.z.dot(q) * f.inv_sigma,
+            )
         };
         x[i] += dx;
         out.moved = out.moved.max(dx.length_squared());
