@@ -385,31 +385,38 @@ pub fn chain_goals(
     let o = positions[0].as_dvec3();
     // running sums over nodes 0..k (index k), positions relative to node 0
     let sums = &mut scratch.sums;
-    sums.clear();
-    sums.reserve(n + 1);
+    sums.resize(n + 1, Moments::default());
+    let sums = &mut sums[..n + 1];
     let mut acc = Moments::default();
-    sums.push(acc);
+    sums[0] = acc;
     let mut s = 0.0f64;
-    for i in 0..n {
+    for (i, ((p, m), out)) in positions
+        .iter()
+        .zip(masses)
+        .zip(sums[1..].iter_mut())
+        .enumerate()
+    {
         if i > 0 {
             s += rest_lengths[i - 1] as f64;
         }
-        let m = masses[i].max(f32::MIN_POSITIVE) as f64;
-        let x = positions[i].as_dvec3() - o;
+        let m = m.max(f32::MIN_POSITIVE) as f64;
+        let x = p.as_dvec3() - o;
+        let ms = m * s;
         acc.m += m;
-        acc.ms += m * s;
-        acc.mss += m * s * s;
+        acc.ms += ms;
+        acc.mss += ms * s;
         acc.mx += m * x;
-        acc.msx += (m * s) * x;
-        sums.push(acc);
+        acc.msx += ms * x;
+        *out = acc;
     }
+    let sums = &sums[..];
     // running sums over regions 0..c of b_c and axis_c
     let regions = &mut scratch.regions;
-    regions.clear();
-    regions.reserve(n + 1);
+    regions.resize(n + 1, (DVec3::ZERO, DVec3::ZERO));
+    let regions = &mut regions[..n + 1];
     let (mut sum_b, mut sum_axis) = (DVec3::ZERO, DVec3::ZERO);
-    regions.push((sum_b, sum_axis));
-    for c in 0..n {
+    regions[0] = (sum_b, sum_axis);
+    for (c, out) in regions[1..].iter_mut().enumerate() {
         let lo = c.saturating_sub(w);
         let hi = (c + w).min(n - 1);
         let (a0, a1) = (&sums[lo], &sums[hi + 1]);
@@ -431,19 +438,22 @@ pub fn chain_goals(
         let axis = (beta / qq) * a + (1.0 - beta) * r_e;
         sum_b += x_cm - s_cm * axis;
         sum_axis += axis;
-        regions.push((sum_b, sum_axis));
+        *out = (sum_b, sum_axis);
     }
+    let regions = &regions[..];
+    goals.resize(n, Vec3::ZERO);
     let mut s = 0.0f64;
-    for i in 0..n {
+    for (i, g) in goals.iter_mut().enumerate() {
         if i > 0 {
             s += rest_lengths[i - 1] as f64;
         }
         let lo = i.saturating_sub(w);
         let hi = (i + w).min(n - 1);
-        let count = (hi + 1 - lo) as f64;
-        let b = regions[hi + 1].0 - regions[lo].0;
-        let axis = regions[hi + 1].1 - regions[lo].1;
-        goals.push((o + (b + s * axis) * (1.0 / count)).as_vec3());
+        let inv_count = 1.0 / (hi + 1 - lo) as f64;
+        let (r0, r1) = (&regions[lo], &regions[hi + 1]);
+        let b = r1.0 - r0.0;
+        let axis = r1.1 - r0.1;
+        *g = (o + (b + s * axis) * inv_count).as_vec3();
     }
 }
 
