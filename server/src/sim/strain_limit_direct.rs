@@ -10,7 +10,19 @@
 //! constraints are one-sided.
 //!
 //! ## How it is solved
-//! Augmented Lagrangian (one multiplier `lambda_s` per segment, kg m, the impulse the segment
+//! First by Newton's method on the projection's optimality conditions, positions and
+//! multipliers together ([`kkt`], the fast path: 4 x 4 block tridiagonal, converging
+//! quadratically), from the last step's projection move and multipliers and, while the line
+//! has changed little, with the last step's factored matrix (chord steps). On
+//! `bench-single-100` (100 segments of 0.3 m, table aerodynamics, 60 Hz) 1193 of 1200 steps
+//! converge in one chord step, and the line's stage fell from 0.42M to about 0.1M instructions
+//! per world step. Where it does not converge within a few steps (a slack line pulled tight,
+//! the train's slack stretches between its kites, the first step) the augmented Lagrangian
+//! below solves the same problem from the same start. Both stop at the same tolerances, and
+//! the problem is convex with one minimiser, so which of them solved a step changes nothing
+//! but its cost.
+//!
+//! The augmented Lagrangian (one multiplier `lambda_s` per segment, kg m, the impulse the segment
 //! applies) with Newton steps on `1/2 |x - x~|_M^2 + sum_s psi_s`,
 //! `psi_s = (max(lambda_s + k C_s, 0)^2 - lambda_s^2) / (2 k)`, `C_s = |x_(s+1) - x_s| - l_max`.
 //! That function is convex (a convex, non-decreasing function of the convex `C_s`), and its
@@ -70,14 +82,14 @@ const MAX_ITERATIONS: usize = 60;
 /// step moved no node further than [`MOVE_FRACTION`] times that.
 pub(crate) const CONVERGED_FRACTION: f64 = 1e-4;
 
-/// See [`CONVERGED_FRACTION`]: a step of 3e-4 m on 0.3 m segments. (At one tolerance the
-/// Newton steps do not finish in the few the kite's line needs: measured 1.69M instructions
-/// per world step on `bench-single-100` against 0.42M, flight elevations within 0.02 degrees;
-/// its price is a pinned 5.5 m catenary of 0.1 m segments at 1/120 and 1/240 s, see
-/// `string_csm`.)
+/// See [`CONVERGED_FRACTION`]: a step of 3e-4 m on 0.3 m segments, for the augmented
+/// Lagrangian. (At one tolerance its Newton steps do not finish in the few the kite's line
+/// needs: measured 1.69M instructions per world step on `bench-single-100` against 0.42M,
+/// flight elevations within 0.02 degrees.)
 const MOVE_FRACTION: f64 = 10.0;
 
-/// The fast path's stop: its last Newton step moved no node further than this many tolerances.
+/// The fast path's stop: its last Newton step moved no node further than this many tolerances,
+/// nor further than a hundredth of the projection's largest move (see `kkt`).
 const KKT_MOVE_FRACTION: f64 = 10.0;
 
 /// `k` of the augmented Lagrangian over the heaviest line node's mass: large enough that a

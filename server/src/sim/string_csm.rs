@@ -49,13 +49,15 @@
 //! uniformly curved arc the averaged goals fall on the arc, so only changes of curvature are
 //! resisted, and the error shows on tight curves (`catenary_sweep` in `tests/lines.rs`, sag error
 //! at 1/30, 1/60, 1/120, 1/240 s, 1.5 g/m, 0.1 m segments):
-//! - span 1 m, length 1.2 m (bottom radius 0.5 m): -1.9, -10.3, -63, -90 %: the trap;
-//! - span 5 m, 5.5 m (3.3 m): +0.01, +0.09, -3.6, -3.4 % (at 1/120 and 1/240 s the projection's
-//!   Newton steps stop before the line's small moves per step are finished: +0.2 % at 1/120 s
-//!   with a stop at one tolerance, see `MOVE_FRACTION`);
-//! - span 10 m, 10.5 m (9.2 m): under 0.2 %; span 20 m, 20.4 m (29 m, the `line-catenary`
-//!   scene): under 0.1 %;
-//! - span 30 m, 30.15 m (87 m): -0.27, +0.24, +0.06, +0.02 %.
+//! - span 1 m, length 1.2 m (bottom radius 0.5 m): -1.1, -9.5, -63, -90 %: the trap;
+//! - span 5 m, 5.5 m (3.3 m): +0.01, +0.09, +0.39, +1.09 %;
+//! - span 10 m, 10.5 m (9.2 m): +0.00, +0.02, +0.08, +0.29 %; span 20 m, 20.4 m (29 m, the
+//!   `line-catenary` scene): under 0.1 %;
+//! - span 30 m, 30.15 m (87 m): +0.00, +0.00, +0.00, +0.01 %.
+//!
+//! (Before the projection stopped relative to its own move, its steps ended before a small
+//! dt's small moves were done: -3.6 and -3.4 % on the 5 m span at 1/120 and 1/240 s, -0.27 and
+//! +0.24 % on the 30 m one at 1/30 and 1/60 s.)
 //!
 //! A kite line at flying tension has a radius of hundreds of metres, so the trap does not bite
 //! there. The largest strain is at most 0.01 % in every case of the sweep. (The projection in

@@ -27,7 +27,7 @@ use glam::{DVec3, Vec3};
 use super::{Problem, Sym3};
 
 /// Newton steps (exact and chord) before the fast path gives up.
-const MAX_STEPS: usize = 4;
+const MAX_STEPS: usize = 8;
 
 /// After one exact Newton step the next ones reuse its factors (chord steps, a third of the
 /// cost) while each moves the nodes less than this fraction of the step before.
@@ -49,6 +49,12 @@ struct Seg {
     /// Whether it can be active at all (one of its nodes is not kinematic).
     movable: bool,
 }
+
+/// The last step may move a node by at most this fraction of the projection's largest move...
+const MOVE_RELATIVE: f64 = 0.01;
+
+/// ... or by this many tolerances, whichever is more.
+const MOVE_FLOOR: f64 = 0.1;
 
 /// Per-node factors of one elimination: the pivot `S_i = [s, w^T; w, K']` of the unknowns
 /// `(dlambda_(i-1), dx_i)` after the nodes before it are eliminated, and the segment before the
@@ -182,7 +188,13 @@ pub(super) fn solve(
         // a chord step that does not contract well asks for a fresh matrix next time
         refactor = !(changed || refactor) && moved > CHORD_CONTRACTION * before;
         changed = out.changed;
-        if !changed && out.worst <= tol && moved <= move_tol {
+        // the last step small against the tolerance and against the projection's whole move
+        // (at small dt a line moves by less than the tolerance in a step, so an absolute stop
+        // alone would end the projection before its work is done)
+        let small = move_tol
+            .min(MOVE_RELATIVE * out.shifted)
+            .max(MOVE_FLOOR * tol);
+        if !changed && out.worst <= tol && moved <= small {
             for (l, sg) in lambda.iter_mut().zip(&seg[1..]) {
                 *l = sg.lam;
             }
@@ -196,6 +208,8 @@ pub(super) fn solve(
 /// segment at the new positions (m), and whether the active set changed there.
 struct StepOutcome {
     moved: f64,
+    /// The largest distance of a node from its position before the projection, m.
+    shifted: f64,
     worst: f64,
     changed: bool,
 }
@@ -351,6 +365,7 @@ fn step(
     let mut q = DVec3::ZERO;
     let mut out = StepOutcome {
         moved: 0.0,
+        shifted: 0.0,
         worst: 0.0,
         changed: false,
     };
@@ -366,6 +381,7 @@ fn step(
         };
         x[i] += dx;
         out.moved = out.moved.max(dx.length_squared());
+        out.shifted = out.shifted.max((x[i] - prob.x0[i]).length_squared());
         let sb = &mut seg[i];
         q = if sb.active {
             sb.lam += dl;
@@ -390,5 +406,6 @@ fn step(
         }
     }
     out.moved = out.moved.sqrt();
+    out.shifted = out.shifted.sqrt();
     out
 }
