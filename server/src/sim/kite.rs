@@ -41,6 +41,7 @@ use serde::{Deserialize, Serialize};
 use super::aero_table::AeroTable;
 pub use super::kite_tail::{TailBody, TailChain, TailModel, TailSpec};
 use super::line::{BodyLink, LineEnv};
+use super::quarantine::all_finite;
 
 /// Which aerodynamics gives a kite its sensor forces.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -744,14 +745,16 @@ impl Kite {
     /// True when every state value of the kite and its tails is finite.
     pub fn is_finite(&self) -> bool {
         let s = &self.state;
-        s.position.is_finite()
-            && s.velocity.is_finite()
-            && s.omega.is_finite()
-            && s.orientation.is_finite()
-            && self.aero_force.is_finite()
-            && self.aero_moment.is_finite()
-            && self.line_force.is_finite()
-            && self.tail_force.iter().all(|f| f.is_finite())
+        all_finite(&[
+            s.position,
+            s.velocity,
+            s.omega,
+            s.orientation.xyz(),
+            Vec3::splat(s.orientation.w),
+            self.aero_force,
+            self.aero_moment,
+            self.line_force,
+        ]) && all_finite(&self.tail_force)
             && self.tails.iter().all(|t| t.is_finite())
     }
 

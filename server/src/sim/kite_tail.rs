@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use super::line::LineEnv;
 use super::mass_spring::{Tail, TailParams};
+use super::quarantine::all_finite;
 
 /// How a tail is stepped.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -122,11 +123,7 @@ impl TailBody {
 
     pub fn is_finite(&self) -> bool {
         match self {
-            TailBody::MassSpring(t) => t
-                .positions
-                .iter()
-                .chain(&t.velocities)
-                .all(|p| p.is_finite()),
+            TailBody::MassSpring(t) => all_finite(&t.positions) && all_finite(&t.velocities),
             TailBody::Pbd(t) => t.is_finite(),
         }
     }
@@ -215,7 +212,6 @@ impl TailChain {
     }
 
     pub fn is_finite(&self) -> bool {
-        self.positions.iter().all(|p| p.is_finite())
-            && self.velocities.iter().all(|v| v.is_finite())
+        all_finite(&self.positions) && all_finite(&self.velocities)
     }
 }

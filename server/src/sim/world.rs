@@ -676,7 +676,10 @@ impl World {
             let mut reason = quarantine::line_non_finite(&slot.line);
             let mut culprits = Vec::new();
             for &i in &slot.kites {
-                if let Some(r) = quarantine::non_finite_reason(&self.kites[i], &slot.line) {
+                // the line is checked once, above; a bad line makes each of its kites a culprit
+                if let Some(r) =
+                    quarantine::kite_non_finite(&self.kites[i]).or_else(|| reason.clone())
+                {
                     culprits.push(i);
                     reason.get_or_insert(r);
                 }
