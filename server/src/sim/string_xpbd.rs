@@ -25,19 +25,41 @@ fn node_inv_masses(line: &Line, links: &[BodyLink]) -> Vec<f32> {
 }
 
 /// Explicit external forces on the nodes (gravity and line drag), lumped to nodes, N.
+///
+/// Each segment's drag (in the wind at its midpoint) goes half to each of its nodes; the gusts
+/// are taken once for all segments ([`AmbientWind::at_time`](super::wind::AmbientWind::at_time)).
 pub fn external_forces(line: &Line, env: &LineEnv) -> Vec<Vec3> {
     let n = line.positions.len();
+    assert!(
+        n >= 2 && line.velocities.len() == n && line.masses.len() == n,
+        "a line has at least two nodes, each with a velocity and a mass"
+    );
+    let wind = env.wind.at_time(env.time_s);
     let mut f: Vec<Vec3> = line.masses.iter().map(|m| env.gravity * *m).collect();
+    let (pos, vel) = (&line.positions[..n], &line.velocities[..n]);
+    // f[0] takes the first segment's half alone; every later node adds its segments in order
+    let mut half_before = Vec3::ZERO;
     for i in 0..n - 1 {
-        let a = line.positions[i];
-        let b = line.positions[i + 1];
+        let (a, b) = (pos[i], pos[i + 1]);
         let mid = 0.5 * (a + b);
-        let v = 0.5 * (line.velocities[i] + line.velocities[i + 1]);
-        let wind = env.wind.velocity_at(mid, env.time_s);
-        let d = segment_drag(a, b, v, wind, &line.params, env.air_density_kg_m3);
-        f[i] += 0.5 * d;
-        f[i + 1] += 0.5 * d;
+        let v = 0.5 * (vel[i] + vel[i + 1]);
+        let d = segment_drag(
+            a,
+            b,
+            v,
+            wind.velocity_at(mid),
+            &line.params,
+            env.air_density_kg_m3,
+        );
+        let half = 0.5 * d;
+        f[i] = if i == 0 {
+            f[i] + half
+        } else {
+            f[i] + half_before + half
+        };
+        half_before = half;
     }
+    f[n - 1] += half_before;
     f
 }
 

@@ -161,26 +161,62 @@ impl AmbientWind {
 
     /// Speed factor of the height profile at height `y_m`, 1 at the reference height.
     pub fn profile_factor(&self, y_m: f32) -> f32 {
-        let z = y_m.max(PROFILE_FLOOR_M);
-        let zr = self.params.reference_height_m;
-        match self.params.profile {
-            WindProfile::Uniform => 1.0,
-            WindProfile::Power { exponent } => (z / zr).powf(exponent),
-            WindProfile::Log { roughness_m } => {
-                let z0 = roughness_m;
-                ((z / z0).ln() / (zr / z0).ln()).max(0.0)
-            }
-        }
+        profile_factor(self.params.profile, self.params.reference_height_m, y_m)
     }
 
-    /// Wind velocity at `p` at time `t_s`, m/s.
-    pub fn velocity_at(&self, p: Vec3, t_s: f32) -> Vec3 {
+    /// The wind at time `t_s`, ready to be sampled at many points: the gusts (uniform in space)
+    /// are evaluated once here, the height profile per point.
+    #[inline]
+    pub fn at_time(&self, t_s: f32) -> WindAtTime {
         let (dir, f) = if t_s == self.cached_t {
             (self.cached_dir, self.cached_speed_factor)
         } else {
             self.gust_at(t_s)
         };
-        dir * (self.params.speed_m_s * f * self.profile_factor(p.y))
+        WindAtTime {
+            dir,
+            speed_m_s: self.params.speed_m_s * f,
+            profile: self.params.profile,
+            reference_height_m: self.params.reference_height_m,
+        }
+    }
+
+    /// Wind velocity at `p` at time `t_s`, m/s.
+    pub fn velocity_at(&self, p: Vec3, t_s: f32) -> Vec3 {
+        self.at_time(t_s).velocity_at(p)
+    }
+}
+
+/// Speed factor of `profile` at height `y_m` for the reference height `zr`, 1 at `zr`.
+#[inline]
+fn profile_factor(profile: WindProfile, zr: f32, y_m: f32) -> f32 {
+    let z = y_m.max(PROFILE_FLOOR_M);
+    match profile {
+        WindProfile::Uniform => 1.0,
+        WindProfile::Power { exponent } => (z / zr).powf(exponent),
+        WindProfile::Log { roughness_m } => {
+            let z0 = roughness_m;
+            ((z / z0).ln() / (zr / z0).ln()).max(0.0)
+        }
+    }
+}
+
+/// The ambient wind frozen at one time ([`AmbientWind::at_time`]): what a line's or a tail's
+/// nodes sample within a step. Gives the same bits as [`AmbientWind::velocity_at`] at that time.
+#[derive(Debug, Clone, Copy)]
+pub struct WindAtTime {
+    dir: Vec3,
+    /// Speed at the reference height with the gusts of this time, m/s.
+    speed_m_s: f32,
+    profile: WindProfile,
+    reference_height_m: f32,
+}
+
+impl WindAtTime {
+    /// Wind velocity at `p`, m/s.
+    #[inline]
+    pub fn velocity_at(&self, p: Vec3) -> Vec3 {
+        self.dir * (self.speed_m_s * profile_factor(self.profile, self.reference_height_m, p.y))
     }
 }
 
@@ -198,6 +234,36 @@ mod tests {
         assert!((v.x - 8.0 * 4f32.powf(0.14)).abs() < 1e-4, "{v}");
         let v10 = w.velocity_at(Vec3::new(3.0, 10.0, 5.0), 0.0);
         assert!((v10.length() - 8.0).abs() < 1e-5);
+    }
+
+    #[test]
+    fn wind_at_time_is_velocity_at_bit_for_bit() {
+        for profile in [
+            WindProfile::Uniform,
+            WindProfile::Power { exponent: 0.14 },
+            WindProfile::Log { roughness_m: 0.03 },
+        ] {
+            let mut w = AmbientWind::with_seed(
+                WindParams {
+                    profile,
+                    gusts: Some(GustParams::default()),
+                    ..Default::default()
+                },
+                3,
+            );
+            w.set_time(2.5);
+            for t in [2.5f32, 7.25] {
+                let at = w.at_time(t);
+                for y in [-1.0f32, 0.3, 1.0, 9.99, 10.0, 37.5, 120.0] {
+                    let p = Vec3::new(1.0, y, -2.0);
+                    // the formula as written before the gusts were hoisted out of the points
+                    let (dir, f) = w.gust_at(t);
+                    let direct = dir * (w.params.speed_m_s * f * w.profile_factor(p.y));
+                    assert_eq!(at.velocity_at(p), direct, "{profile:?} t {t} y {y}");
+                    assert_eq!(w.velocity_at(p, t), direct, "{profile:?} t {t} y {y}");
+                }
+            }
+        }
     }
 
     #[test]
