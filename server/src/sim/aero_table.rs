@@ -23,7 +23,7 @@
 
 use std::sync::OnceLock;
 
-use glam::Vec3;
+use glam::{Mat4, Vec3, Vec4};
 
 const CSV: &str = include_str!("../../data/okamoto2009_kite_coefficients.csv");
 /// CD of a square flat plate normal to the flow (Hoerner; `flat_plate_ar1_windtunnel.csv`).
@@ -75,6 +75,17 @@ pub struct AeroTable {
     /// degree below 30 degrees.
     cl_over_cos_by_sin: [f32; SIN_STEPS + 2],
     cd_by_sin: [f32; SIN_STEPS + 2],
+    /// Row `j`: `[clc_j, clc_(j+1) - clc_j, cd_j, cd_(j+1) - cd_j]` of the two tables above, so
+    /// that [`AeroTable::panel_force_x4`] fetches a lane's interpolation with one load.
+    by_sin_rows: [[f32; 4]; SIN_STEPS + 1],
+}
+
+/// Four vectors, one per lane of a `Vec4` (four panels at a time).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Vec3x4 {
+    pub x: Vec4,
+    pub y: Vec4,
+    pub z: Vec4,
 }
 
 const SIN_STEPS: usize = 256;
@@ -116,6 +127,7 @@ impl AeroTable {
             cd,
             cl_over_cos_by_sin: [0.0; SIN_STEPS + 2],
             cd_by_sin: [0.0; SIN_STEPS + 2],
+            by_sin_rows: [[0.0; 4]; SIN_STEPS + 1],
         };
         for j in 0..=SIN_STEPS {
             let s = j as f32 / SIN_STEPS as f32;
@@ -126,6 +138,10 @@ impl AeroTable {
         }
         t.cl_over_cos_by_sin[SIN_STEPS + 1] = t.cl_over_cos_by_sin[SIN_STEPS];
         t.cd_by_sin[SIN_STEPS + 1] = t.cd_by_sin[SIN_STEPS];
+        for j in 0..=SIN_STEPS {
+            let (c, d) = (&t.cl_over_cos_by_sin, &t.cd_by_sin);
+            t.by_sin_rows[j] = [c[j], c[j + 1] - c[j], d[j], d[j + 1] - d[j]];
+        }
         t
     }
 
@@ -167,6 +183,65 @@ impl AeroTable {
         let lift = (n - vhat * c) * if c >= 0.0 { clc } else { -clc };
         q_a * (cd * vhat + lift)
     }
+
+    /// [`AeroTable::panel_force`] of four panels at once, lane by lane: the same operations in the
+    /// same order, so each lane gives the same bits as `panel_force` of that panel.
+    #[inline]
+    pub fn panel_force_x4(&self, v_rel: Vec3x4, n: Vec3, area_m2: Vec4, rho: f32) -> Vec3x4 {
+        let v = v_rel;
+        let speed2 = v.x * v.x + v.y * v.y + v.z * v.z;
+        let still = speed2.cmplt(Vec4::splat(1e-12));
+        let speed = speed2.sqrt();
+        let (hx, hy, hz) = (v.x / speed, v.y / speed, v.z / speed);
+        let c = n.x * hx + n.y * hy + n.z * hz;
+        let x = c.abs().min(Vec4::ONE) * SIN_STEPS as f32;
+        let (j, j_f32) = trunc_lanes(x);
+        let f = x - j_f32;
+        let rows = Mat4::from_cols_array_2d(&j.map(|j| self.by_sin_rows[j])).transpose();
+        let clc = rows.x_axis + f * rows.y_axis;
+        let cd = rows.z_axis + f * rows.w_axis;
+        let q_a = 0.5 * rho * speed2 * area_m2;
+        let s = Vec4::select(c.cmpge(Vec4::ZERO), clc, -clc);
+        let (lx, ly, lz) = ((n.x - hx * c) * s, (n.y - hy * c) * s, (n.z - hz * c) * s);
+        let zero = Vec4::ZERO;
+        Vec3x4 {
+            x: Vec4::select(still, zero, q_a * (cd * hx + lx)),
+            y: Vec4::select(still, zero, q_a * (cd * hy + ly)),
+            z: Vec4::select(still, zero, q_a * (cd * hz + lz)),
+        }
+    }
+}
+
+/// Lane-wise `x as usize` (as an index, and as `f32`) for lanes in `[0, SIN_STEPS]`, as
+/// `panel_force` takes it. A NaN lane gets some row in range; its NaN fraction makes its force NaN
+/// whichever row it reads, as in `panel_force`.
+#[inline]
+fn trunc_lanes(x: Vec4) -> ([usize; 4], Vec4) {
+    #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+    {
+        use std::arch::x86_64::{
+            _mm_cvtepi32_ps, _mm_cvtsi128_si32, _mm_cvttps_epi32, _mm_shuffle_epi32,
+        };
+        let lane = |v: i32| (v as u32).min(SIN_STEPS as u32) as usize;
+        // SAFETY: SSE2 is enabled in this build (the cfg above; it is part of x86_64), and these
+        // are value-only operations on registers.
+        unsafe {
+            // one truncating conversion for the four lanes
+            let i = _mm_cvttps_epi32(x.into());
+            let j = [
+                lane(_mm_cvtsi128_si32(i)),
+                lane(_mm_cvtsi128_si32(_mm_shuffle_epi32::<1>(i))),
+                lane(_mm_cvtsi128_si32(_mm_shuffle_epi32::<2>(i))),
+                lane(_mm_cvtsi128_si32(_mm_shuffle_epi32::<3>(i))),
+            ];
+            (j, Vec4::from(_mm_cvtepi32_ps(i)))
+        }
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "sse2")))]
+    {
+        let j = x.to_array().map(|x| (x as usize).min(SIN_STEPS));
+        (j, Vec4::from_array(j.map(|j| j as f32)))
+    }
 }
 
 #[cfg(test)]
@@ -202,6 +277,41 @@ mod tests {
                 let ct = cd * r.cos() - cl * r.sin();
                 let cn = cl * r.cos() + cd * r.sin();
                 assert!(ct.abs() < 0.1 * cn, "AR {ar} at {d} deg: CT {ct} CN {cn}");
+            }
+        }
+    }
+
+    #[test]
+    fn four_lanes_give_the_bits_of_one_panel_each() {
+        let t = AeroTable::for_aspect_ratio(0.8);
+        let n = Vec3::new(0.3, -0.4, 0.866).normalize();
+        let mut cases = vec![Vec3::ZERO, Vec3::splat(1e-7), n * 8.0, -n * 3.0];
+        for k in 0..60 {
+            let a = k as f32 * 0.37;
+            cases.push(Vec3::new(
+                a.cos() * 7.0,
+                (1.3 * a).sin() * 2.0,
+                a.sin() * 5.0,
+            ));
+        }
+        for c in cases.chunks(4) {
+            let lane =
+                |f: fn(&Vec3) -> f32| Vec4::from_array([0, 1, 2, 3].map(|l| f(&c[l % c.len()])));
+            let v = Vec3x4 {
+                x: lane(|v| v.x),
+                y: lane(|v| v.y),
+                z: lane(|v| v.z),
+            };
+            let area = Vec4::new(0.01, 0.02, 0.005, 1.0);
+            let f = t.panel_force_x4(v, n, area, 1.21);
+            for l in 0..4 {
+                let one = t.panel_force(c[l % c.len()], n, area[l], 1.21);
+                let got = Vec3::new(f.x[l], f.y[l], f.z[l]);
+                assert_eq!(
+                    [got.x.to_bits(), got.y.to_bits(), got.z.to_bits()],
+                    [one.x.to_bits(), one.y.to_bits(), one.z.to_bits()],
+                    "lane {l}: {got} against {one}"
+                );
             }
         }
     }

@@ -35,10 +35,10 @@
 //! the tails' pulls lie mostly in the sail's plane direction or off it, and dropping their in-plane
 //! parts would drop exactly the bridle's restoring moment.
 
-use glam::{Mat3, Quat, Vec3};
+use glam::{Mat3, Quat, Vec3, Vec4};
 use serde::{Deserialize, Serialize};
 
-use super::aero_table::AeroTable;
+use super::aero_table::{AeroTable, Vec3x4};
 pub use super::kite_tail::{TailBody, TailChain, TailModel, TailSpec};
 use super::line::{BodyLink, LineEnv};
 use super::quarantine::all_finite;
@@ -136,6 +136,10 @@ pub struct Face {
     /// [`Kite::predict`]).
     damping_lin_b: Mat3,
     damping_ang_b: Mat3,
+    /// Its sensors' body positions and areas as lanes (`x`, `y`, `z`, `area`), padded with zeros
+    /// to whole groups of four for [`AeroTable::panel_force_x4`]: the sensors do not move on the
+    /// body, so these are fixed with `Kite::sensor_pos_b`.
+    lanes: [Vec<f32>; 4],
 }
 
 /// Upper bound of `dF_n / dv_n / (rho A |v|)` of the tables (about 1.4 near stall, 1.17 at
@@ -207,6 +211,8 @@ pub struct Kite {
     /// pulled last step (along which the line is told the scalar inverse mass).
     inv_mass_eff: Mat3,
     pull_dir: Vec3,
+    /// Scratch of the table stage: one face's panel weights (the largest face, padded).
+    panel_weight: Vec<f32>,
 }
 
 fn thin_aerofoil_primitive(s: f32) -> f32 {
@@ -263,6 +269,7 @@ fn add_face(
         thin_cp,
         damping_lin_b: Mat3::ZERO,
         damping_ang_b: Mat3::ZERO,
+        lanes: Default::default(),
         outline_b: [
             centre_b - h - c,
             centre_b + h - c,
@@ -441,6 +448,16 @@ impl Kite {
                     Mat3::from_cols(u * u.x, u * u.y, u * u.z) * *a
                 })
                 .fold(Mat3::ZERO, |acc, m| acc + m);
+            let padded = f.count.next_multiple_of(4);
+            f.lanes = std::array::from_fn(|c| {
+                (0..padded)
+                    .map(|k| match (c, k < f.count) {
+                        (_, false) => 0.0,
+                        (3, true) => area[f.first + k],
+                        (c, true) => pos[f.first + k][c],
+                    })
+                    .collect()
+            });
         }
         let mut inertia_b = Mat3::ZERO;
         let mut add_inertia = |r: Vec3, m: f32| {
@@ -479,6 +496,7 @@ impl Kite {
             })
             .collect();
         let n_s = pos.len();
+        let max_lanes = faces.iter().map(|f| f.lanes[0].len()).max().unwrap_or(0);
         Kite {
             id,
             name: name.into(),
@@ -524,6 +542,7 @@ impl Kite {
             predicted: state,
             inv_mass_eff: Mat3::IDENTITY / mass_kg,
             pull_dir: toward_hand.normalize_or_zero(),
+            panel_weight: vec![0.0; max_lanes],
         }
     }
 
@@ -572,18 +591,49 @@ impl Kite {
                 w_chord[k] = 1.0 + uc.abs() * ((1.0 - b) * face.thin_w[kc] + b - 1.0);
                 w_span[k] = 1.0 + us.abs() * ((1.0 - b) * face.thin_w[ks] + b - 1.0);
             }
-            for (j, wc) in w_chord[..n].iter().enumerate() {
-                let row = face.first + j * n..face.first + (j + 1) * n;
-                for (((p, a), out), ws) in self.sensor_pos_b[row.clone()]
-                    .iter()
-                    .zip(&self.sensor_area_m2[row.clone()])
-                    .zip(&mut self.sensor_force_b[row])
-                    .zip(&w_span[..n])
-                {
-                    let v = rel_b - omega_b.cross(*p);
-                    let f = face.table.panel_force(v, face.normal_b, *a, rho) * (wc * ws);
+            // one weight per panel, row by row, as `wc * ws` (padding lanes weigh nothing)
+            let weight = &mut self.panel_weight[..face.lanes[0].len()];
+            for (row, wc) in weight.chunks_exact_mut(n).zip(&w_chord[..n]) {
+                for (w, ws) in row.iter_mut().zip(&w_span[..n]) {
+                    *w = wc * ws;
+                }
+            }
+            // four panels at a time, each lane with the operations of the single-panel form
+            // (`rel_b - omega_b x p`, `panel_force`, the weight, `p x f`), the sums in panel order
+            let splat = Vec4::splat;
+            let (ox, oy, oz) = (splat(omega_b.x), splat(omega_b.y), splat(omega_b.z));
+            let out = &mut self.sensor_force_b[face.first..face.first + face.count];
+            let [lx, ly, lz, la] = &face.lanes;
+            for (g, ((((px, py), pz), a), w)) in lx
+                .chunks_exact(4)
+                .zip(ly.chunks_exact(4))
+                .zip(lz.chunks_exact(4))
+                .zip(la.chunks_exact(4))
+                .zip(weight.chunks_exact(4))
+                .enumerate()
+            {
+                let (px, py, pz) = (
+                    Vec4::from_slice(px),
+                    Vec4::from_slice(py),
+                    Vec4::from_slice(pz),
+                );
+                let v = Vec3x4 {
+                    x: rel_b.x - (oy * pz - py * oz),
+                    y: rel_b.y - (oz * px - pz * ox),
+                    z: rel_b.z - (ox * py - px * oy),
+                };
+                let f = face
+                    .table
+                    .panel_force_x4(v, face.normal_b, Vec4::from_slice(a), rho);
+                let w = Vec4::from_slice(w);
+                let (fx, fy, fz) = (f.x * w, f.y * w, f.z * w);
+                let (mx, my, mz) = (py * fz - fy * pz, pz * fx - fz * px, px * fy - fx * py);
+                let (fx, fy, fz) = (fx.to_array(), fy.to_array(), fz.to_array());
+                let (mx, my, mz) = (mx.to_array(), my.to_array(), mz.to_array());
+                for (l, out) in out[4 * g..].iter_mut().take(4).enumerate() {
+                    let f = Vec3::new(fx[l], fy[l], fz[l]);
                     f_sum += f;
-                    m_sum += p.cross(f);
+                    m_sum += Vec3::new(mx[l], my[l], mz[l]);
                     *out = f;
                 }
             }
