@@ -176,36 +176,53 @@ impl TailChain {
         if n < 2 {
             return Vec3::ZERO;
         }
-        self.positions[0] = attach_pos;
-        self.velocities[0] = attach_vel;
+        let (pos, vel, prev) = (
+            &mut self.positions[..n],
+            &mut self.velocities[..n],
+            &mut self.previous[..n],
+        );
+        pos[0] = attach_pos;
+        vel[0] = attach_vel;
         let k = rho * self.half_cd_area_m2 / self.node_mass_kg;
-        for i in 1..n {
-            let rel = wind - self.velocities[i];
-            self.velocities[i] += dt * (gravity + k * rel.length() * rel);
-            self.previous[i] = self.positions[i];
-            self.positions[i] += dt * self.velocities[i];
+        for ((p, v), q) in pos
+            .iter_mut()
+            .zip(vel.iter_mut())
+            .zip(prev.iter_mut())
+            .skip(1)
+        {
+            let rel = wind - *v;
+            *v += dt * (gravity + k * rel.length() * rel);
+            *q = *p;
+            *p += dt * *v;
         }
         let mut pull_on_first = Vec3::ZERO;
         for _ in 0..TAIL_ITERATIONS {
+            // Gauss-Seidel from the attachment out: node `s` is carried in `a` from its segment
+            // with `s - 1` into its segment with `s + 1`, and stored once it is done
+            let mut a = pos[0];
             for s in 0..n - 1 {
-                let d = self.positions[s + 1] - self.positions[s];
+                let mut b = pos[s + 1];
+                let d = b - a;
                 let len = d.length();
                 let c = len - self.segment_length_m;
-                if c <= 0.0 || len < 1e-9 {
-                    continue; // a ribbon does not push
+                // a ribbon does not push
+                if !(c <= 0.0 || len < 1e-9) {
+                    let corr = d * (c / len);
+                    if s == 0 {
+                        b -= corr;
+                        pull_on_first -= corr;
+                    } else {
+                        a += 0.5 * corr;
+                        b -= 0.5 * corr;
+                    }
                 }
-                let corr = d * (c / len);
-                if s == 0 {
-                    self.positions[1] -= corr;
-                    pull_on_first -= corr;
-                } else {
-                    self.positions[s] += 0.5 * corr;
-                    self.positions[s + 1] -= 0.5 * corr;
-                }
+                pos[s] = a;
+                a = b;
             }
+            pos[n - 1] = a;
         }
-        for i in 1..n {
-            self.velocities[i] = (self.positions[i] - self.previous[i]) / dt;
+        for ((p, v), q) in pos.iter().zip(vel.iter_mut()).zip(prev.iter()).skip(1) {
+            *v = (*p - *q) / dt;
         }
         // the kite feels the reaction of what held node 1 back
         -pull_on_first * (self.node_mass_kg / (dt * dt))
