@@ -6,7 +6,7 @@
 //! the impulses the constraints apply to a body is its `positional_impulse`, and its tension is
 //! |impulse| / dt^2 (the constraint multiplier as a force).
 
-use glam::{DVec3, Vec3};
+use glam::{DVec3, Vec3, Vec4};
 
 use super::line::{segment_drag, BodyLink, Line, LineEnd, LineEnv};
 
@@ -39,18 +39,59 @@ pub fn external_forces(line: &Line, env: &LineEnv) -> Vec<Vec3> {
     let (pos, vel) = (&line.positions[..n], &line.velocities[..n]);
     // f[0] takes the first segment's half alone; every later node adds its segments in order
     let mut half_before = Vec3::ZERO;
-    for i in 0..n - 1 {
+    let segments = n - 1;
+    let lanes = segments - segments % 4;
+    // Four segments at a time, each lane with `segment_drag`'s operations in its order (so the
+    // same bits): `0.5 rho cd d len speed normal`, zero for a segment of no length.
+    let p = &line.params;
+    let k = 0.5 * env.air_density_kg_m3 * p.drag_coefficient * p.diameter_m;
+    let (dir, half) = (wind.direction(), Vec4::splat(0.5));
+    for i in (0..lanes).step_by(4) {
+        let lane = |v: &[Vec3], o: usize, c: usize| {
+            Vec4::new(
+                v[i + o][c],
+                v[i + o + 1][c],
+                v[i + o + 2][c],
+                v[i + o + 3][c],
+            )
+        };
+        let (ax, ay, az) = (lane(pos, 0, 0), lane(pos, 0, 1), lane(pos, 0, 2));
+        let (bx, by, bz) = (lane(pos, 1, 0), lane(pos, 1, 1), lane(pos, 1, 2));
+        let mid_y = (half * (ay + by)).to_array();
+        let (vx, vy, vz) = (
+            half * (lane(vel, 0, 0) + lane(vel, 1, 0)),
+            half * (lane(vel, 0, 1) + lane(vel, 1, 1)),
+            half * (lane(vel, 0, 2) + lane(vel, 1, 2)),
+        );
+        let speed = Vec4::from_array(mid_y.map(|y| wind.speed_at(y)));
+        let (wx, wy, wz) = (dir.x * speed, dir.y * speed, dir.z * speed);
+        let (dx, dy, dz) = (bx - ax, by - ay, bz - az);
+        let len = (dx * dx + dy * dy + dz * dz).sqrt();
+        let (tx, ty, tz) = (dx / len, dy / len, dz / len);
+        let (rx, ry, rz) = (wx - vx, wy - vy, wz - vz);
+        let along = rx * tx + ry * ty + rz * tz;
+        let (nx, ny, nz) = (rx - tx * along, ry - ty * along, rz - tz * along);
+        let normal_speed = (nx * nx + ny * ny + nz * nz).sqrt();
+        let scale = k * len * normal_speed;
+        let none = len.cmple(Vec4::ZERO);
+        let drag = |c: Vec4| (half * Vec4::select(none, Vec4::ZERO, scale * c)).to_array();
+        let (hx, hy, hz) = (drag(nx), drag(ny), drag(nz));
+        for l in 0..4 {
+            let h = Vec3::new(hx[l], hy[l], hz[l]);
+            let s = i + l;
+            f[s] = if s == 0 {
+                f[s] + h
+            } else {
+                f[s] + half_before + h
+            };
+            half_before = h;
+        }
+    }
+    for i in lanes..segments {
         let (a, b) = (pos[i], pos[i + 1]);
         let mid = 0.5 * (a + b);
         let v = 0.5 * (vel[i] + vel[i + 1]);
-        let d = segment_drag(
-            a,
-            b,
-            v,
-            wind.velocity_at(mid),
-            &line.params,
-            env.air_density_kg_m3,
-        );
+        let d = segment_drag(a, b, v, wind.velocity_at(mid), p, env.air_density_kg_m3);
         let half = 0.5 * d;
         f[i] = if i == 0 {
             f[i] + half

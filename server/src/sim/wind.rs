@@ -213,10 +213,22 @@ pub struct WindAtTime {
 }
 
 impl WindAtTime {
-    /// Wind velocity at `p`, m/s.
+    /// Wind velocity at `p`, m/s: `direction() * speed_at(p.y)`.
     #[inline]
     pub fn velocity_at(&self, p: Vec3) -> Vec3 {
-        self.dir * (self.speed_m_s * profile_factor(self.profile, self.reference_height_m, p.y))
+        self.dir * self.speed_at(p.y)
+    }
+
+    /// Unit vector the wind blows towards at this time (gusts included).
+    #[inline]
+    pub fn direction(&self) -> Vec3 {
+        self.dir
+    }
+
+    /// Wind speed at height `y_m`, m/s.
+    #[inline]
+    pub fn speed_at(&self, y_m: f32) -> f32 {
+        self.speed_m_s * profile_factor(self.profile, self.reference_height_m, y_m)
     }
 }
 
