@@ -10,7 +10,8 @@
 //! - [`aero_table`]: coefficient-table aerodynamics (Okamoto 2009).
 //! - [`sph`], [`kernels`], [`grid`], [`akinci`]: SPH wind and its one-layer sensor coupling (ch. 5);
 //!   [`sph_pairs`]: its two pair loops, scalar and SIMD.
-//! - [`wind`]: ambient wind: profile with height, seeded gusts.
+//! - [`wind`]: ambient wind: profile with height, seeded gusts; [`power_law`]: its power law for
+//!   four heights at once.
 //! - [`scene`]: TOML scene files into a [`World`].
 //! - [`quarantine`]: non-finite state contained per kite.
 //! - [`reference`]: analytic references (catenary, hanging mass, hanging chain modes) for tests.
@@ -25,6 +26,7 @@ pub mod kite;
 pub mod kite_tail;
 pub mod line;
 pub mod mass_spring;
+pub mod power_law;
 pub mod quarantine;
 pub mod reference;
 pub mod scene;

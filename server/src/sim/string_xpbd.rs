@@ -42,7 +42,9 @@ pub fn external_forces(line: &Line, env: &LineEnv) -> Vec<Vec3> {
     let segments = n - 1;
     let lanes = segments - segments % 4;
     // Four segments at a time, each lane with `segment_drag`'s operations in its order (so the
-    // same bits): `0.5 rho cd d len speed normal`, zero for a segment of no length.
+    // same bits): `0.5 rho cd d len speed normal`, zero for a segment of no length. The wind's
+    // power law comes from `speeds_at_x4`, within 1 ulp of `powf` (the same bits but for one
+    // height in some two thousand); the last segments (fewer than four) take `velocity_at`.
     let p = &line.params;
     let k = 0.5 * env.air_density_kg_m3 * p.drag_coefficient * p.diameter_m;
     let (dir, half) = (wind.direction(), Vec4::splat(0.5));
@@ -57,13 +59,13 @@ pub fn external_forces(line: &Line, env: &LineEnv) -> Vec<Vec3> {
         };
         let (ax, ay, az) = (lane(pos, 0, 0), lane(pos, 0, 1), lane(pos, 0, 2));
         let (bx, by, bz) = (lane(pos, 1, 0), lane(pos, 1, 1), lane(pos, 1, 2));
-        let mid_y = (half * (ay + by)).to_array();
+        let mid_y = half * (ay + by);
         let (vx, vy, vz) = (
             half * (lane(vel, 0, 0) + lane(vel, 1, 0)),
             half * (lane(vel, 0, 1) + lane(vel, 1, 1)),
             half * (lane(vel, 0, 2) + lane(vel, 1, 2)),
         );
-        let speed = Vec4::from_array(mid_y.map(|y| wind.speed_at(y)));
+        let speed = wind.speeds_at_x4(mid_y);
         let (wx, wy, wz) = (dir.x * speed, dir.y * speed, dir.z * speed);
         let (dx, dy, dz) = (bx - ax, by - ay, bz - az);
         let len = (dx * dx + dy * dy + dz * dz).sqrt();

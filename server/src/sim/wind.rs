@@ -5,7 +5,9 @@
 //! (a gust front is far wider than a kite and its line), with periods of 3 to 20 s, amplitudes and
 //! phases drawn from the scene seed: the same seed always gives the same gusts.
 
-use glam::Vec3;
+use glam::{Vec3, Vec4};
+
+use super::power_law;
 use serde::{Deserialize, Serialize};
 
 /// How the wind speed grows with height above the ground.
@@ -230,6 +232,20 @@ impl WindAtTime {
     pub fn speed_at(&self, y_m: f32) -> f32 {
         self.speed_m_s * profile_factor(self.profile, self.reference_height_m, y_m)
     }
+
+    /// [`WindAtTime::speed_at`] at four heights. The power law goes through
+    /// [`power_law::pow_x4`], within 1 ulp of `powf` (the same bits for nearly every height): a
+    /// line's segments take their wind from here, a kite its wind from `speed_at`.
+    #[inline]
+    pub fn speeds_at_x4(&self, y_m: Vec4) -> Vec4 {
+        match self.profile {
+            WindProfile::Power { exponent } => {
+                let z = y_m.max(Vec4::splat(PROFILE_FLOOR_M));
+                self.speed_m_s * power_law::pow_x4(z / self.reference_height_m, exponent)
+            }
+            _ => Vec4::from_array(y_m.to_array().map(|y| self.speed_at(y))),
+        }
+    }
 }
 
 #[cfg(test)]
@@ -273,6 +289,39 @@ mod tests {
                     let direct = dir * (w.params.speed_m_s * f * w.profile_factor(p.y));
                     assert_eq!(at.velocity_at(p), direct, "{profile:?} t {t} y {y}");
                     assert_eq!(w.velocity_at(p, t), direct, "{profile:?} t {t} y {y}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn four_heights_at_once_match_speed_at() {
+        for profile in [
+            WindProfile::Uniform,
+            WindProfile::Power { exponent: 0.14 },
+            WindProfile::Log { roughness_m: 0.03 },
+        ] {
+            let w = AmbientWind::new(WindParams {
+                profile,
+                ..Default::default()
+            });
+            let at = w.at_time(0.0);
+            for y0 in [-3.0f32, 0.2, 0.9, 4.5, 9.7, 23.0, 61.0] {
+                let y = Vec4::new(y0, y0 * 1.01 + 0.1, y0 * 1.7 + 0.3, y0 + 2.2);
+                let got = at.speeds_at_x4(y);
+                for l in 0..4 {
+                    let one = at.speed_at(y[l]);
+                    let ulps = (got[l].to_bits() as i64 - one.to_bits() as i64).unsigned_abs();
+                    let allowed = match profile {
+                        WindProfile::Power { .. } => power_law::MAX_ULPS as u64 + 1,
+                        _ => 0,
+                    };
+                    assert!(
+                        ulps <= allowed,
+                        "{profile:?} y {}: {} against {one}",
+                        y[l],
+                        got[l]
+                    );
                 }
             }
         }
