@@ -559,6 +559,24 @@ impl Kite {
     /// window (with the bridle on the centre line). The weights have mean 1, so the total force is
     /// the panels' sum.
     pub fn aero_table(&mut self, wind: Vec3, rho: f32) {
+        #[cfg(target_arch = "x86_64")]
+        if is_x86_feature_detected!("avx") {
+            // SAFETY: this CPU has AVX (checked just above).
+            return unsafe { self.aero_table_avx(wind, rho) };
+        }
+        self.aero_table_in(wind, rho)
+    }
+
+    /// [`Kite::aero_table`] compiled for AVX: the same operations (no fused multiply-adds), so the
+    /// same bits, in the three-operand encoding, which spares the SSE2 code's register copies.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    fn aero_table_avx(&mut self, wind: Vec3, rho: f32) {
+        self.aero_table_in(wind, rho)
+    }
+
+    #[inline(always)]
+    fn aero_table_in(&mut self, wind: Vec3, rho: f32) {
         let rot = Mat3::from_quat(self.state.orientation);
         let rot_t = rot.transpose();
         let rel_b = rot_t * (wind - self.state.velocity);

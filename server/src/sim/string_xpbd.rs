@@ -29,6 +29,24 @@ fn node_inv_masses(line: &Line, links: &[BodyLink]) -> Vec<f32> {
 /// Each segment's drag (in the wind at its midpoint) goes half to each of its nodes; the gusts
 /// are taken once for all segments ([`AmbientWind::at_time`](super::wind::AmbientWind::at_time)).
 pub fn external_forces(line: &Line, env: &LineEnv) -> Vec<Vec3> {
+    #[cfg(target_arch = "x86_64")]
+    if is_x86_feature_detected!("avx") {
+        // SAFETY: this CPU has AVX (checked just above).
+        return unsafe { external_forces_avx(line, env) };
+    }
+    external_forces_in(line, env)
+}
+
+/// [`external_forces`] compiled for AVX: the same operations (no fused multiply-adds), so the
+/// same bits, in the three-operand encoding and with the f64 power law four lanes wide.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+fn external_forces_avx(line: &Line, env: &LineEnv) -> Vec<Vec3> {
+    external_forces_in(line, env)
+}
+
+#[inline(always)]
+fn external_forces_in(line: &Line, env: &LineEnv) -> Vec<Vec3> {
     let n = line.positions.len();
     assert!(
         n >= 2 && line.velocities.len() == n && line.masses.len() == n,
