@@ -172,6 +172,40 @@ impl TailChain {
         attach_pos: Vec3,
         attach_vel: Vec3,
     ) -> Vec3 {
+        #[cfg(target_arch = "x86_64")]
+        if is_x86_feature_detected!("avx") {
+            // SAFETY: this CPU has AVX (checked just above).
+            return unsafe { self.step_avx(dt, gravity, wind, rho, attach_pos, attach_vel) };
+        }
+        self.step_in(dt, gravity, wind, rho, attach_pos, attach_vel)
+    }
+
+    /// [`TailChain::step`] compiled for AVX: the same operations (no fused multiply-adds), so the
+    /// same bits, in the three-operand encoding.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    fn step_avx(
+        &mut self,
+        dt: f32,
+        gravity: Vec3,
+        wind: Vec3,
+        rho: f32,
+        attach_pos: Vec3,
+        attach_vel: Vec3,
+    ) -> Vec3 {
+        self.step_in(dt, gravity, wind, rho, attach_pos, attach_vel)
+    }
+
+    #[inline(always)]
+    fn step_in(
+        &mut self,
+        dt: f32,
+        gravity: Vec3,
+        wind: Vec3,
+        rho: f32,
+        attach_pos: Vec3,
+        attach_vel: Vec3,
+    ) -> Vec3 {
         let n = self.positions.len();
         if n < 2 {
             return Vec3::ZERO;
