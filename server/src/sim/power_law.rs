@@ -22,7 +22,7 @@ use glam::{DVec4, Vec4};
 pub const MAX_ULPS: u32 = 1;
 
 /// `x^e` lane by lane, within [`MAX_ULPS`] of `powf`.
-#[inline]
+#[inline(always)]
 pub fn pow_x4(x: Vec4, e: f32) -> Vec4 {
     let xs = x.to_array();
     // exponent and mantissa of each lane: x = 2^k m, m in [1/sqrt 2, sqrt 2)

@@ -67,21 +67,21 @@ fn external_forces_in(line: &Line, env: &LineEnv) -> Vec<Vec3> {
     let k = 0.5 * env.air_density_kg_m3 * p.drag_coefficient * p.diameter_m;
     let (dir, half) = (wind.direction(), Vec4::splat(0.5));
     for i in (0..lanes).step_by(4) {
-        let lane = |v: &[Vec3], o: usize, c: usize| {
-            Vec4::new(
-                v[i + o][c],
-                v[i + o + 1][c],
-                v[i + o + 2][c],
-                v[i + o + 3][c],
-            )
+        // the five nodes of the four segments: one bounds check for each array
+        let (pw, vw): (&[Vec3; 5], &[Vec3; 5]) = (
+            pos[i..i + 5].try_into().expect("five nodes"),
+            vel[i..i + 5].try_into().expect("five nodes"),
+        );
+        let lane = |v: &[Vec3; 5], o: usize, c: usize| {
+            Vec4::new(v[o][c], v[o + 1][c], v[o + 2][c], v[o + 3][c])
         };
-        let (ax, ay, az) = (lane(pos, 0, 0), lane(pos, 0, 1), lane(pos, 0, 2));
-        let (bx, by, bz) = (lane(pos, 1, 0), lane(pos, 1, 1), lane(pos, 1, 2));
+        let (ax, ay, az) = (lane(pw, 0, 0), lane(pw, 0, 1), lane(pw, 0, 2));
+        let (bx, by, bz) = (lane(pw, 1, 0), lane(pw, 1, 1), lane(pw, 1, 2));
         let mid_y = half * (ay + by);
         let (vx, vy, vz) = (
-            half * (lane(vel, 0, 0) + lane(vel, 1, 0)),
-            half * (lane(vel, 0, 1) + lane(vel, 1, 1)),
-            half * (lane(vel, 0, 2) + lane(vel, 1, 2)),
+            half * (lane(vw, 0, 0) + lane(vw, 1, 0)),
+            half * (lane(vw, 0, 1) + lane(vw, 1, 1)),
+            half * (lane(vw, 0, 2) + lane(vw, 1, 2)),
         );
         let speed = wind.speeds_at_x4(mid_y);
         let (wx, wy, wz) = (dir.x * speed, dir.y * speed, dir.z * speed);
@@ -96,13 +96,13 @@ fn external_forces_in(line: &Line, env: &LineEnv) -> Vec<Vec3> {
         let none = len.cmple(Vec4::ZERO);
         let drag = |c: Vec4| (half * Vec4::select(none, Vec4::ZERO, scale * c)).to_array();
         let (hx, hy, hz) = (drag(nx), drag(ny), drag(nz));
-        for l in 0..4 {
+        let fw: &mut [Vec3; 4] = (&mut f[i..i + 4]).try_into().expect("four nodes");
+        for (l, fs) in fw.iter_mut().enumerate() {
             let h = Vec3::new(hx[l], hy[l], hz[l]);
-            let s = i + l;
-            f[s] = if s == 0 {
-                f[s] + h
+            *fs = if i + l == 0 {
+                *fs + h
             } else {
-                f[s] + half_before + h
+                *fs + half_before + h
             };
             half_before = h;
         }

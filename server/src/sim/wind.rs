@@ -236,7 +236,8 @@ impl WindAtTime {
     /// [`WindAtTime::speed_at`] at four heights. The power law goes through
     /// [`power_law::pow_x4`], within 1 ulp of `powf` (the same bits for nearly every height): a
     /// line's segments take their wind from here, a kite its wind from `speed_at`.
-    #[inline]
+    // always inlined: so that it is compiled for the caller's instruction set (AVX in the line drag)
+    #[inline(always)]
     pub fn speeds_at_x4(&self, y_m: Vec4) -> Vec4 {
         match self.profile {
             WindProfile::Power { exponent } => {
