@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use super::line::LineEnv;
 use super::mass_spring::{Tail, TailParams};
+use super::quarantine::all_finite;
 
 /// How a tail is stepped.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -122,11 +123,7 @@ impl TailBody {
 
     pub fn is_finite(&self) -> bool {
         match self {
-            TailBody::MassSpring(t) => t
-                .positions
-                .iter()
-                .chain(&t.velocities)
-                .all(|p| p.is_finite()),
+            TailBody::MassSpring(t) => all_finite(&t.positions) && all_finite(&t.velocities),
             TailBody::Pbd(t) => t.is_finite(),
         }
     }
@@ -175,47 +172,97 @@ impl TailChain {
         attach_pos: Vec3,
         attach_vel: Vec3,
     ) -> Vec3 {
+        #[cfg(target_arch = "x86_64")]
+        if is_x86_feature_detected!("avx") {
+            // SAFETY: this CPU has AVX (checked just above).
+            return unsafe { self.step_avx(dt, gravity, wind, rho, attach_pos, attach_vel) };
+        }
+        self.step_in(dt, gravity, wind, rho, attach_pos, attach_vel)
+    }
+
+    /// [`TailChain::step`] compiled for AVX: the same operations (no fused multiply-adds), so the
+    /// same bits, in the three-operand encoding.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    fn step_avx(
+        &mut self,
+        dt: f32,
+        gravity: Vec3,
+        wind: Vec3,
+        rho: f32,
+        attach_pos: Vec3,
+        attach_vel: Vec3,
+    ) -> Vec3 {
+        self.step_in(dt, gravity, wind, rho, attach_pos, attach_vel)
+    }
+
+    #[inline(always)]
+    fn step_in(
+        &mut self,
+        dt: f32,
+        gravity: Vec3,
+        wind: Vec3,
+        rho: f32,
+        attach_pos: Vec3,
+        attach_vel: Vec3,
+    ) -> Vec3 {
         let n = self.positions.len();
         if n < 2 {
             return Vec3::ZERO;
         }
-        self.positions[0] = attach_pos;
-        self.velocities[0] = attach_vel;
+        let (pos, vel, prev) = (
+            &mut self.positions[..n],
+            &mut self.velocities[..n],
+            &mut self.previous[..n],
+        );
+        pos[0] = attach_pos;
+        vel[0] = attach_vel;
         let k = rho * self.half_cd_area_m2 / self.node_mass_kg;
-        for i in 1..n {
-            let rel = wind - self.velocities[i];
-            self.velocities[i] += dt * (gravity + k * rel.length() * rel);
-            self.previous[i] = self.positions[i];
-            self.positions[i] += dt * self.velocities[i];
+        for ((p, v), q) in pos
+            .iter_mut()
+            .zip(vel.iter_mut())
+            .zip(prev.iter_mut())
+            .skip(1)
+        {
+            let rel = wind - *v;
+            *v += dt * (gravity + k * rel.length() * rel);
+            *q = *p;
+            *p += dt * *v;
         }
         let mut pull_on_first = Vec3::ZERO;
         for _ in 0..TAIL_ITERATIONS {
+            // Gauss-Seidel from the attachment out: node `s` is carried in `a` from its segment
+            // with `s - 1` into its segment with `s + 1`, and stored once it is done
+            let mut a = pos[0];
             for s in 0..n - 1 {
-                let d = self.positions[s + 1] - self.positions[s];
+                let mut b = pos[s + 1];
+                let d = b - a;
                 let len = d.length();
                 let c = len - self.segment_length_m;
-                if c <= 0.0 || len < 1e-9 {
-                    continue; // a ribbon does not push
+                // a ribbon does not push
+                if !(c <= 0.0 || len < 1e-9) {
+                    let corr = d * (c / len);
+                    if s == 0 {
+                        b -= corr;
+                        pull_on_first -= corr;
+                    } else {
+                        a += 0.5 * corr;
+                        b -= 0.5 * corr;
+                    }
                 }
-                let corr = d * (c / len);
-                if s == 0 {
-                    self.positions[1] -= corr;
-                    pull_on_first -= corr;
-                } else {
-                    self.positions[s] += 0.5 * corr;
-                    self.positions[s + 1] -= 0.5 * corr;
-                }
+                pos[s] = a;
+                a = b;
             }
+            pos[n - 1] = a;
         }
-        for i in 1..n {
-            self.velocities[i] = (self.positions[i] - self.previous[i]) / dt;
+        for ((p, v), q) in pos.iter().zip(vel.iter_mut()).zip(prev.iter()).skip(1) {
+            *v = (*p - *q) / dt;
         }
         // the kite feels the reaction of what held node 1 back
         -pull_on_first * (self.node_mass_kg / (dt * dt))
     }
 
     pub fn is_finite(&self) -> bool {
-        self.positions.iter().all(|p| p.is_finite())
-            && self.velocities.iter().all(|v| v.is_finite())
+        all_finite(&self.positions) && all_finite(&self.velocities)
     }
 }
