@@ -289,23 +289,16 @@ fn report_tensions(
 ) {
     let n = line.positions.len();
     let inv_dt = 1.0 / dt;
-    let TensionScratch {
-        free,
-        residual,
-        fit,
-    } = scratch;
-    free.clear();
-    free.extend(kinds.iter().map(|k| *k == NodeKind::Free));
-    residual.clear();
-    residual.extend(
-        (0..n).map(|i| (line.masses[i] * inv_dt) * (line.velocities[i] - v_old[i]) - forces[i]),
-    );
     // A body on the last node feels the line only through its strain-limiting impulse (or the
     // end spring), so its pull is the tension at that end, exactly: the string fit is needed
     // only for a fixed or free far end. (The projection's summed multipliers are no tension:
     // between two fixed points the line's uniform pull was nearly free under the former
     // diagonal geometric stiffness, measured at 150 N on a 0.45 N catenary.)
-    let mut h: Vec3 = (0..n).filter(|i| free[*i]).map(|i| residual[i]).sum();
+    let residual_at = |i: usize| (line.masses[i] * inv_dt) * (line.velocities[i] - v_old[i]) - forces[i];
+    let mut h: Vec3 = (0..n)
+        .filter(|i| kinds[*i] == NodeKind::Free)
+        .map(residual_at)
+        .sum();
     // the end spring's reaction is already among the forces on the line
     h += links.iter().map(|l| l.positional_impulse).sum::<Vec3>() / (dt * dt);
     if let Some(body) = links.iter().find(|l| l.node == n - 1) {
@@ -314,6 +307,15 @@ fn report_tensions(
         line.tension_end_n = body.tension_n.max(0.0);
         return;
     }
+    let TensionScratch {
+        free,
+        residual,
+        fit,
+    } = scratch;
+    free.clear();
+    free.extend(kinds.iter().map(|k| *k == NodeKind::Free));
+    residual.clear();
+    residual.extend((0..n).map(residual_at));
     segment_tensions_into(
         &line.positions,
         residual,
