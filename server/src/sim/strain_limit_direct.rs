@@ -81,8 +81,11 @@ pub(crate) struct ProjectionScratch {
     kinematic: Vec<bool>,
     body: Vec<bool>,
     lambda: Vec<f64>,
-    /// The warm multipliers, kept for a fall-back from the fast path.
+    /// The warm multipliers, kept for a fall-back from the fast path (then the fall-back's
+    /// multipliers, kept while its result is polished).
     lambda_warm: Vec<f64>,
+    /// The fall-back's positions, kept while they are polished.
+    x_fallback: Vec<DVec3>,
     kkt: kkt::KktScratch,
     augmented: augmented::AugmentedScratch,
 }
@@ -131,6 +134,31 @@ pub(crate) fn project(
     links: &mut [BodyLink],
     last: usize,
     w: &mut ProjectionScratch,
+) -> Option<usize> {
+    project_by(line, kinds, links, last, w, Solver::Auto)
+}
+
+/// Which solver a projection uses.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum Solver {
+    /// The fast path, the augmented Lagrangian where it does not converge.
+    Auto,
+    /// The fast path alone (a result that did not converge counts as broken).
+    #[cfg_attr(not(test), allow(dead_code))]
+    FastOnly,
+    /// The augmented Lagrangian alone.
+    #[cfg_attr(not(test), allow(dead_code))]
+    Augmented,
+}
+
+/// [`project`] by the given solver.
+pub(crate) fn project_by(
+    line: &mut Line,
+    kinds: &[NodeKind],
+    links: &mut [BodyLink],
+    last: usize,
+    w: &mut ProjectionScratch,
+    solver: Solver,
 ) -> Option<usize> {
     let n = line.positions.len();
     if last == 0 || n < 2 {
@@ -203,24 +231,58 @@ pub(crate) fn project(
 
     w.lambda_warm.clone_from(lambda);
     let shift = &line.projection_shift_m;
-    let guess = (shift.len() == n).then_some(&shift[..]);
-    let fast = kkt::solve(
-        &prob,
-        x,
-        lambda,
-        guess,
-        &mut line.projection_factors,
-        tol,
-        KKT_MOVE_FRACTION * tol,
-        step_limit,
-        &mut w.kkt,
-    );
+    let start = if shift.len() == n {
+        kkt::Start::Shifted(&shift[..])
+    } else {
+        kkt::Start::WarmBodies
+    };
+    let fast = match solver {
+        Solver::Augmented => None,
+        Solver::Auto | Solver::FastOnly => kkt::solve(
+            &prob,
+            x,
+            lambda,
+            start,
+            &mut line.projection_factors,
+            tol,
+            KKT_MOVE_FRACTION * tol,
+            step_limit,
+            &mut w.kkt,
+        ),
+    };
     let steps = match fast {
         Some(steps) => steps,
+        None if solver == Solver::FastOnly => return None,
         None => {
             x.copy_from_slice(&w.x0);
             lambda.copy_from_slice(&w.lambda_warm);
-            augmented::solve(&prob, x, lambda, tol, step_limit, &mut w.augmented)
+            let steps = augmented::solve(&prob, x, lambda, tol, step_limit, &mut w.augmented);
+            // The augmented Lagrangian's stop (a small step, every segment within the
+            // tolerance) can come while its linear convergence is still under way, some
+            // millimetres from the solution on a 30 m line: Newton's method on the KKT
+            // conditions polishes its result (quadratically, from so near), and is kept
+            // when it converges.
+            w.x_fallback.clone_from(x);
+            w.lambda_warm.clone_from(lambda);
+            let polished = kkt::solve(
+                &prob,
+                x,
+                lambda,
+                kkt::Start::Here,
+                &mut line.projection_factors,
+                tol,
+                KKT_MOVE_FRACTION * tol,
+                step_limit,
+                &mut w.kkt,
+            );
+            match polished {
+                Some(more) => steps + more,
+                None => {
+                    x.copy_from_slice(&w.x_fallback);
+                    lambda.copy_from_slice(&w.lambda_warm);
+                    steps
+                }
+            }
         }
     };
 
@@ -259,4 +321,185 @@ pub(crate) fn project(
         }
     }
     Some(steps)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::line::LineEnd;
+    use glam::Vec3;
+
+    /// A 30 m line of 100 segments from the hand to a 0.3 kg body with an arm (a kite's
+    /// bridle point off its centre of mass), bowed by its weight and stretched by the body's
+    /// move away from the hand, as after eq. 4.10 in flight; `kinds` and `links` to match.
+    fn flying_case() -> (Line, Vec<NodeKind>, Vec<BodyLink>) {
+        let text = "name = \"t\"\n[[lines]]\nname = \"l\"\ntoward = [15.0, 26.0, 0.0]\n\
+                    length_m = 30.0\nsegment_length_m = 0.3\nmass_per_length_kg_m = 0.0015\n";
+        let params = crate::sim::scene::Scene::from_toml("t", text)
+            .unwrap()
+            .lines[0]
+            .params();
+        let hand = Vec3::new(0.0, 1.0, 0.0);
+        let mut line = Line::new(
+            params,
+            hand,
+            Vec3::new(15.0, 26.0, 0.0),
+            30.0,
+            LineEnd::Free,
+        );
+        let n = line.positions.len();
+        for (i, p) in line.positions.iter_mut().enumerate().skip(1) {
+            let u = i as f32 / (n - 1) as f32;
+            p.y -= 0.2 * u * (1.0 - u);
+        }
+        let dir = (line.positions[n - 1] - hand).normalize();
+        let body_at = line.positions[n - 1] + 0.02 * dir + Vec3::new(0.0, 0.005, 0.002);
+        line.positions[n - 1] = body_at;
+        let links = vec![BodyLink {
+            node: n - 1,
+            position: body_at,
+            velocity: Vec3::ZERO,
+            inv_mass: 1.0 / 0.3,
+            inv_inertia_world: glam::Mat3::from_diagonal(Vec3::new(60.0, 40.0, 25.0)),
+            arm: Vec3::new(0.05, -0.12, 0.02),
+            positional_impulse: Vec3::ZERO,
+            force: Vec3::ZERO,
+            tension_n: 0.0,
+        }];
+        let mut kinds = vec![NodeKind::Free; n];
+        kinds[0] = NodeKind::Hand;
+        kinds[n - 1] = NodeKind::Body(0);
+        // warm multipliers as in flight: near the last step's (here a cold augmented
+        // Lagrangian solve's), off by 5 %
+        let (mut cold, mut cold_links) = (line.clone(), links.clone());
+        project_by(
+            &mut cold,
+            &kinds,
+            &mut cold_links,
+            n - 1,
+            &mut ProjectionScratch::default(),
+            Solver::Augmented,
+        )
+        .expect("cold projection");
+        line.segment_impulses_kg_m = cold
+            .segment_impulses_kg_m
+            .iter()
+            .map(|l| 0.95 * l)
+            .collect();
+        (line, kinds, links)
+    }
+
+    #[test]
+    fn fast_path_and_polished_augmented_lagrangian_find_the_same_projection() {
+        let (line0, kinds, links0) = flying_case();
+        let last = line0.positions.len() - 1;
+        let solve = |solver: Solver| {
+            let (mut line, mut links) = (line0.clone(), links0.clone());
+            let steps = project_by(
+                &mut line,
+                &kinds,
+                &mut links,
+                last,
+                &mut ProjectionScratch::default(),
+                solver,
+            );
+            (steps, line, links)
+        };
+        let (fast_steps, fast, fast_links) = solve(Solver::FastOnly);
+        let (al_steps, al, al_links) = solve(Solver::Augmented);
+        assert!(fast_steps.is_some(), "the fast path did not converge");
+        assert!(
+            al_steps.is_some(),
+            "the augmented Lagrangian broke the line"
+        );
+        let tol = CONVERGED_FRACTION as f32 * 0.3;
+        for (l, name) in [(&fast, "fast"), (&al, "augmented")] {
+            assert!(
+                l.max_strain() <= 0.01 + 2.0 * CONVERGED_FRACTION as f32,
+                "{name}: strain {}",
+                l.max_strain()
+            );
+        }
+        // both satisfy the projection's optimality condition at every line node,
+        // m_i (x_i - x~_i) + lambda_(i-1) n_(i-1) - lambda_i n_i = 0
+        for (l, name) in [(&fast, "fast"), (&al, "augmented")] {
+            let lam = &l.segment_impulses_kg_m;
+            let scale = lam.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+            let residual = (1..l.positions.len() - 1)
+                .map(|i| {
+                    let p = |k: usize| l.positions[k].as_dvec3();
+                    let (d0, d1) = ((p(i) - p(i - 1)).normalize(), (p(i + 1) - p(i)).normalize());
+                    let m = l.masses[i] as f64;
+                    (m * (p(i) - line0.positions[i].as_dvec3()) + lam[i - 1] * d0 - lam[i] * d1)
+                        .length()
+                })
+                .fold(0.0f64, f64::max);
+            assert!(scale > 0.0, "{name}: no pull");
+            assert!(
+                residual <= 1e-3 * scale,
+                "{name}: optimality residual {residual} kg m against multipliers of {scale}"
+            );
+        }
+        let apart = fast
+            .positions
+            .iter()
+            .zip(&al.positions)
+            .map(|(a, b)| (*a - *b).length())
+            .fold(0.0f32, f32::max);
+        assert!(
+            apart <= 10.0 * tol,
+            "solutions {apart} m apart (tolerance {tol} m)"
+        );
+        let (pf, pa) = (
+            fast_links[0].positional_impulse,
+            al_links[0].positional_impulse,
+        );
+        assert!(pa.length() > 0.0, "no pull on the body");
+        assert!(
+            (pf - pa).length() <= 0.01 * pa.length(),
+            "body impulses {pf} and {pa}"
+        );
+        // the multipliers too: the next step's warm start and the segments' pulls
+        let worst = fast
+            .segment_impulses_kg_m
+            .iter()
+            .zip(&al.segment_impulses_kg_m)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f64, f64::max);
+        let scale = al
+            .segment_impulses_kg_m
+            .iter()
+            .fold(0.0f64, |m, v| m.max(v.abs()));
+        assert!(
+            worst <= 0.01 * scale,
+            "multipliers differ by {worst} of {scale}"
+        );
+    }
+
+    #[test]
+    fn kept_factors_and_shift_reach_the_same_projection_as_a_fresh_start() {
+        // the same case projected twice from the same positions: the second projection starts
+        // from the first's move and factors, and must land where the first did
+        let (line0, kinds, links0) = flying_case();
+        let last = line0.positions.len() - 1;
+        let mut w = ProjectionScratch::default();
+        let (mut first, mut l1) = (line0.clone(), links0.clone());
+        project_by(&mut first, &kinds, &mut l1, last, &mut w, Solver::FastOnly)
+            .expect("first projection");
+        let mut again = line0.clone();
+        again.segment_impulses_kg_m = first.segment_impulses_kg_m.clone();
+        again.projection_shift_m = first.projection_shift_m.clone();
+        again.projection_factors = first.projection_factors.clone();
+        let mut l2 = links0.clone();
+        let steps = project_by(&mut again, &kinds, &mut l2, last, &mut w, Solver::FastOnly)
+            .expect("second projection");
+        assert!(steps <= 2, "{steps} steps from the solution itself");
+        let apart = first
+            .positions
+            .iter()
+            .zip(&again.positions)
+            .map(|(a, b)| (*a - *b).length())
+            .fold(0.0f32, f32::max);
+        assert!(apart <= 3e-4, "{apart} m apart");
+    }
 }

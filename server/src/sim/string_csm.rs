@@ -294,7 +294,8 @@ fn report_tensions(
     // only for a fixed or free far end. (The projection's summed multipliers are no tension:
     // between two fixed points the line's uniform pull was nearly free under the former
     // diagonal geometric stiffness, measured at 150 N on a 0.45 N catenary.)
-    let residual_at = |i: usize| (line.masses[i] * inv_dt) * (line.velocities[i] - v_old[i]) - forces[i];
+    let residual_at =
+        |i: usize| (line.masses[i] * inv_dt) * (line.velocities[i] - v_old[i]) - forces[i];
     let mut h: Vec3 = (0..n)
         .filter(|i| kinds[*i] == NodeKind::Free)
         .map(residual_at)

@@ -168,6 +168,10 @@ pub(super) fn solve(
             phi = phi_t;
         }
     }
+    // the multipliers' estimate at the solution (what the next step starts from): without a
+    // last update, lambda would still be the warm start, zero on a line the penalty alone
+    // held within the tolerance
+    lambda.copy_from_slice(&seg.pull);
     steps
 }
 

@@ -29,6 +29,10 @@ use super::{Problem, Sym3};
 /// Newton steps (exact and chord) before the fast path gives up.
 const MAX_STEPS: usize = 8;
 
+/// A step that moved a node further than this fraction of the step limit (half a segment)
+/// is followed by a fresh Newton step, not a chord step.
+const CHORD_STEP_LIMIT: f64 = 0.02;
+
 /// After one exact Newton step the next ones reuse its factors (chord steps, a third of the
 /// cost) while each moves the nodes less than this fraction of the step before.
 const CHORD_CONTRACTION: f64 = 0.1;
@@ -111,6 +115,21 @@ fn sized<T: Clone + Default>(v: &mut Vec<T>, len: usize) -> &mut [T] {
     &mut v[..]
 }
 
+/// Where the Newton steps start.
+#[derive(Clone, Copy)]
+pub(super) enum Start<'a> {
+    /// Every node moved by the last step's projection move (zero for a kinematic node): in
+    /// steady flight the projection repeats itself (the kite's predicted move of some
+    /// centimetres against its line, the line's weight and drag), so Newton starts near the
+    /// solution; a bad guess costs a large first step, which sends the projection to the
+    /// fall-back.
+    Shifted(&'a [Vec3]),
+    /// The bodies moved by the warm multipliers' impulses (no last move known).
+    WarmBodies,
+    /// Where `x` is (a solution of the fall-back, to be polished).
+    Here,
+}
+
 /// Solves the projection from `x` (the positions after eq. 4.10) and the warm multipliers
 /// `lambda`, writing the solution into both. Returns the Newton steps taken, or `None` (with
 /// `x` and `lambda` in an unspecified state) when it did not converge.
@@ -123,7 +142,7 @@ pub(super) fn solve(
     prob: &Problem,
     x: &mut [DVec3],
     lambda: &mut [f64],
-    guess: Option<&[Vec3]>,
+    start: Start,
     factors: &mut Factors,
     tol: f64,
     move_tol: f64,
@@ -136,12 +155,7 @@ pub(super) fn solve(
     let seg = sized(&mut w.seg, n + 1);
     let y_lambda = sized(&mut w.y_lambda, n);
     let y_x = sized(&mut w.y_x, n);
-    // The first guess: every node moved by the last step's projection move (zero for a
-    // kinematic node). In steady flight the projection repeats itself (the kite's predicted
-    // move of some centimetres against its line, the line's weight and drag), so Newton starts
-    // near the solution; a bad guess costs a large first step, which sends the projection to
-    // the fall-back.
-    if let Some(shift) = guess {
+    if let Start::Shifted(shift) = start {
         for (xi, d) in x.iter_mut().zip(shift) {
             *xi += d.as_dvec3();
         }
@@ -166,7 +180,7 @@ pub(super) fn solve(
             reusable = fits(&factor[i], sg, prob.kinematic[i]);
         }
     }
-    if guess.is_none() {
+    if let Start::WarmBodies = start {
         warm_positions(prob, x, seg, step_limit);
     }
     let mut refactor = !reusable;
@@ -185,8 +199,11 @@ pub(super) fn solve(
         if !moved.is_finite() || moved > step_limit {
             return None;
         }
-        // a chord step that does not contract well asks for a fresh matrix next time
-        refactor = !(changed || refactor) && moved > CHORD_CONTRACTION * before;
+        // A fresh matrix next time after a large step (the directions have turned: a chord
+        // step would diverge) or after a chord step that did not contract well.
+        let fresh = changed || refactor;
+        refactor =
+            moved > CHORD_STEP_LIMIT * step_limit || (!fresh && moved > CHORD_CONTRACTION * before);
         changed = out.changed;
         // the last step small against the tolerance and against the projection's whole move
         // (at small dt a line moves by less than the tolerance in a step, so an absolute stop
