@@ -15,12 +15,13 @@
 //! quadratically), from the last step's projection move and multipliers and, while the line
 //! has changed little, with the last step's factored matrix (chord steps). On
 //! `bench-single-100` (100 segments of 0.3 m, table aerodynamics, 60 Hz) 1193 of 1200 steps
-//! converge in one chord step, and the line's stage fell from 0.42M to about 0.1M instructions
-//! per world step. Where it does not converge within a few steps (a slack line pulled tight,
-//! the train's slack stretches between its kites, the first step) the augmented Lagrangian
-//! below solves the same problem from the same start. Both stop at the same tolerances, and
-//! the problem is convex with one minimiser, so which of them solved a step changes nothing
-//! but its cost.
+//! converge in one chord step, and the projection fell from about 290k to 43k instructions per
+//! world step (callgrind). Where it does not converge within a few steps (a slack line pulled
+//! tight, the train's slack stretches between its kites, the first step) the augmented
+//! Lagrangian solves the same problem from the same start, and the Newton steps polish its
+//! result (its own stop can come some millimetres short). The problem is convex with one
+//! minimiser, so which of them solved a step changes nothing but its cost (a test compares
+//! the two).
 //!
 //! The augmented Lagrangian, and why the geometric stiffness of a tense segment has to couple
 //! its two nodes (in both solvers), are described in [`augmented`].
