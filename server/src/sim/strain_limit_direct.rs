@@ -92,7 +92,7 @@ pub(crate) struct ProjectionScratch {
 }
 
 /// `v` with `len` elements of unspecified value, keeping its allocation.
-pub(super) fn sized<T: Clone + Default>(v: &mut Vec<T>, len: usize) -> &mut [T] {
+fn sized<T: Clone + Default>(v: &mut Vec<T>, len: usize) -> &mut [T] {
     if v.len() != len {
         v.clear();
         v.resize(len, T::default());

@@ -15,16 +15,19 @@
 //! is positive definite and its multiplier part has a negative Schur complement (the matrix is
 //! a saddle point one with a positive definite `M + G`).
 //!
-//! Near the solution the steps converge quadratically. From the last step's multipliers and the
-//! positions after eq. 4.10 a kite line at 60 Hz needs one or two of them, where the augmented
-//! Lagrangian form needs about five: its multiplier updates converge only linearly. The solution
-//! is the same (the projection is a convex problem with one minimiser), so this path only
-//! decides how fast it is found; when it does not converge within [`MAX_STEPS`] (a slack segment
-//! pulled tight, a node moved far, a reel) the caller falls back to the augmented Lagrangian.
+//! Near the solution the steps converge quadratically. They start from the last step's
+//! multipliers and projection move ([`Start::Shifted`]) and, while the line has changed little,
+//! with the last step's factored matrix ([`Factors`], chord steps: a forward and a backward
+//! substitution, no factoring); on `bench-single-100` a kite line at 60 Hz then needs one step,
+//! where the augmented Lagrangian needed about five Newton steps (its multiplier updates
+//! converge only linearly). The solution is the same (the projection is a convex problem with
+//! one minimiser), so this path only decides how fast it is found; when it does not converge
+//! within [`MAX_STEPS`] (a slack segment pulled tight, a node moved far, a reel) the caller
+//! falls back to the augmented Lagrangian and then polishes its result from [`Start::Here`].
 
 use glam::{DVec3, Vec3};
 
-use super::{Problem, Sym3};
+use super::{sized, Problem, Sym3};
 
 /// Newton steps (exact and chord) before the fast path gives up.
 const MAX_STEPS: usize = 8;
@@ -36,6 +39,12 @@ const CHORD_STEP_LIMIT: f64 = 0.02;
 /// After one exact Newton step the next ones reuse its factors (chord steps, a third of the
 /// cost) while each moves the nodes less than this fraction of the step before.
 const CHORD_CONTRACTION: f64 = 0.1;
+
+/// The last step may move a node by at most this fraction of the projection's largest move...
+const MOVE_RELATIVE: f64 = 0.01;
+
+/// ... or by this many tolerances, whichever is more.
+const MOVE_FLOOR: f64 = 0.1;
 
 /// A segment, kept at its far node: `seg[i]` joins nodes `i - 1` and `i` (`seg[0]` and the
 /// ones past the limited segments are inactive sentinels).
@@ -53,12 +62,6 @@ struct Seg {
     /// Whether it can be active at all (one of its nodes is not kinematic).
     movable: bool,
 }
-
-/// The last step may move a node by at most this fraction of the projection's largest move...
-const MOVE_RELATIVE: f64 = 0.01;
-
-/// ... or by this many tolerances, whichever is more.
-const MOVE_FLOOR: f64 = 0.1;
 
 /// Per-node factors of one elimination: the pivot `S_i = [s, w^T; w, K']` of the unknowns
 /// `(dlambda_(i-1), dx_i)` after the nodes before it are eliminated, and the segment before the
@@ -107,14 +110,6 @@ pub(super) struct KktScratch {
     y_x: Vec<DVec3>,
 }
 
-fn sized<T: Clone + Default>(v: &mut Vec<T>, len: usize) -> &mut [T] {
-    if v.len() != len {
-        v.clear();
-        v.resize(len, T::default());
-    }
-    &mut v[..]
-}
-
 /// Where the Newton steps start.
 #[derive(Clone, Copy)]
 pub(super) enum Start<'a> {
@@ -136,8 +131,10 @@ pub(super) enum Start<'a> {
 ///
 /// Converged: every active segment within `tol` of its limit, every other one no longer than
 /// its limit plus `tol`, no pulling multiplier negative, and the last Newton step moved no node
-/// further than `move_tol` (quadratic convergence: what remains is of the order of that step
-/// squared over a segment length).
+/// further than `move_tol` nor than [`MOVE_RELATIVE`] of the projection's largest move (but
+/// [`MOVE_FLOOR`] tolerances will do). What remains is of the order of that step squared over a
+/// segment length after an exact step, and of that step times the matrix's relative change
+/// after a chord step.
 pub(super) fn solve(
     prob: &Problem,
     x: &mut [DVec3],
