@@ -14,9 +14,9 @@
 //! multipliers together ([`kkt`], the fast path: 4 x 4 block tridiagonal, converging
 //! quadratically), from the last step's projection move and multipliers and, while the line
 //! has changed little, with the last step's factored matrix (chord steps). On
-//! `bench-single-100` (100 segments of 0.3 m, table aerodynamics, 60 Hz) 1193 of 1200 steps
-//! converge in one chord step, and the projection fell from about 290k to 43k instructions per
-//! world step (callgrind). Where it does not converge within a few steps (a slack line pulled
+//! `bench-single-100` (100 segments of 0.3 m, table aerodynamics, 60 Hz) 1181 of 1200 steps
+//! converge in one step and 18 in two (the first step falls back), and the projection fell
+//! from about 290k to 57k instructions per world step (callgrind). Where it does not converge within a few steps (a slack line pulled
 //! tight, the train's slack stretches between its kites, the first step) the augmented
 //! Lagrangian solves the same problem from the same start, and the Newton steps polish its
 //! result (its own stop can come some millimetres short). The problem is convex with one
