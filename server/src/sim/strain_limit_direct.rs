@@ -41,13 +41,9 @@ pub use kkt::Factors;
 
 /// The projection has converged when no segment exceeds its limit by more than this fraction
 /// of a segment length (a strain of 1e-4, a hundredth of the 1 % allowed) and the last Newton
-/// step moved no node further than [`KKT_MOVE_FRACTION`] (the augmented Lagrangian:
+/// step moved no node further than `kkt::MOVE_FRACTION` (the augmented Lagrangian:
 /// `augmented::MOVE_FRACTION`) times that.
 pub(crate) const CONVERGED_FRACTION: f64 = 1e-4;
-
-/// The fast path's stop: its last Newton step moved no node further than this many tolerances,
-/// nor further than a hundredth of the projection's largest move (see `kkt`).
-const KKT_MOVE_FRACTION: f64 = 10.0;
 
 /// A slack segment within this fraction of its limit is stiff along itself in the Newton
 /// step's matrix (not in the merit function): otherwise a stretched segment beside it is
@@ -111,6 +107,10 @@ struct Problem<'a> {
     max_strain: f64,
     /// The augmented Lagrangian's penalty, kg.
     k: f64,
+    /// The convergence tolerance ([`CONVERGED_FRACTION`] of a segment), m.
+    tol: f64,
+    /// The largest move of a node in one Newton step ([`STEP_LIMIT`] segments), m.
+    step_limit: f64,
 }
 
 impl Problem<'_> {
@@ -228,6 +228,8 @@ pub(crate) fn project_by(
         l_max,
         max_strain,
         k,
+        tol,
+        step_limit,
     };
 
     w.lambda_warm.clone_from(lambda);
@@ -245,9 +247,6 @@ pub(crate) fn project_by(
             lambda,
             start,
             &mut line.projection_factors,
-            tol,
-            KKT_MOVE_FRACTION * tol,
-            step_limit,
             &mut w.kkt,
         ),
     };
@@ -257,7 +256,7 @@ pub(crate) fn project_by(
         None => {
             x.copy_from_slice(&w.x0);
             lambda.copy_from_slice(&w.lambda_warm);
-            let steps = augmented::solve(&prob, x, lambda, tol, step_limit, &mut w.augmented);
+            let steps = augmented::solve(&prob, x, lambda, &mut w.augmented);
             // The augmented Lagrangian's stop (a small step, every segment within the
             // tolerance) can come while its linear convergence is still under way, some
             // millimetres from the solution on a 30 m line: Newton's method on the KKT
@@ -271,9 +270,6 @@ pub(crate) fn project_by(
                 lambda,
                 kkt::Start::Here,
                 &mut line.projection_factors,
-                tol,
-                KKT_MOVE_FRACTION * tol,
-                step_limit,
                 &mut w.kkt,
             );
             match polished {

@@ -108,10 +108,9 @@ pub(super) fn solve(
     prob: &Problem,
     x: &mut [DVec3],
     lambda: &mut [f64],
-    tol: f64,
-    step_limit: f64,
     w: &mut AugmentedScratch,
 ) -> usize {
+    let (tol, step_limit) = (prob.tol, prob.step_limit);
     let n = x.len();
     let last = prob.l_max.len();
     for sg in [&mut w.seg, &mut w.seg_t] {

@@ -40,10 +40,13 @@ const CHORD_STEP_LIMIT: f64 = 0.02;
 /// cost) while each moves the nodes less than this fraction of the step before.
 const CHORD_CONTRACTION: f64 = 0.1;
 
-/// The last step may move a node by at most this fraction of the projection's largest move...
+/// The stop: the last Newton step moved no node further than this many tolerances...
+pub(super) const MOVE_FRACTION: f64 = 10.0;
+
+/// ... nor further than this fraction of the projection's largest move...
 const MOVE_RELATIVE: f64 = 0.01;
 
-/// ... or by this many tolerances, whichever is more.
+/// ... but this many tolerances will always do.
 const MOVE_FLOOR: f64 = 0.1;
 
 /// A segment, kept at its far node: `seg[i]` joins nodes `i - 1` and `i` (`seg[0]` and the
@@ -129,23 +132,22 @@ pub(super) enum Start<'a> {
 /// `lambda`, writing the solution into both. Returns the Newton steps taken, or `None` (with
 /// `x` and `lambda` in an unspecified state) when it did not converge.
 ///
-/// Converged: every active segment within `tol` of its limit, every other one no longer than
-/// its limit plus `tol`, no pulling multiplier negative, and the last Newton step moved no node
-/// further than `move_tol` nor than [`MOVE_RELATIVE`] of the projection's largest move (but
-/// [`MOVE_FLOOR`] tolerances will do). What remains is of the order of that step squared over a
-/// segment length after an exact step, and of that step times the matrix's relative change
-/// after a chord step.
+/// Converged: every active segment within the tolerance (`prob.tol`) of its limit, every other
+/// one no longer than its limit plus the tolerance, no pulling multiplier negative, and the
+/// last Newton step moved no node further than [`MOVE_FRACTION`] tolerances nor than
+/// [`MOVE_RELATIVE`] of the projection's largest move (but [`MOVE_FLOOR`] tolerances will do).
+/// What remains is of the order of that step squared over a segment length after an exact
+/// step, and of that step times the matrix's relative change after a chord step.
 pub(super) fn solve(
     prob: &Problem,
     x: &mut [DVec3],
     lambda: &mut [f64],
     start: Start,
     factors: &mut Factors,
-    tol: f64,
-    move_tol: f64,
-    step_limit: f64,
     w: &mut KktScratch,
 ) -> Option<usize> {
+    let (tol, step_limit) = (prob.tol, prob.step_limit);
+    let move_tol = MOVE_FRACTION * tol;
     let n = x.len();
     let last = prob.l_max.len();
     assert!(last < n && prob.x0.len() == n && prob.kinematic.len() == n);
