@@ -233,12 +233,12 @@ pub(crate) fn project_by(
     };
 
     w.lambda_warm.clone_from(lambda);
-    let shift = &line.projection_shift_m;
-    let start = if shift.len() == n {
-        kkt::Start::Shifted(&shift[..])
-    } else {
-        kkt::Start::WarmBodies
-    };
+    assert_eq!(
+        line.projection_shift_m.len(),
+        n,
+        "a line keeps one projection move per node"
+    );
+    let start = kkt::Start::Shifted(&line.projection_shift_m);
     let fast = match solver {
         Solver::Augmented => None,
         Solver::Auto | Solver::FastOnly => kkt::solve(
@@ -300,10 +300,8 @@ pub(crate) fn project_by(
     if line.segment_impulses_kg_m.len() >= last {
         line.segment_impulses_kg_m[..last].copy_from_slice(lambda);
     }
-    if line.projection_shift_m.len() == n {
-        for (d, (xi, x0)) in line.projection_shift_m.iter_mut().zip(x.iter().zip(&w.x0)) {
-            *d = (*xi - *x0).as_vec3();
-        }
+    for (d, (xi, x0)) in line.projection_shift_m.iter_mut().zip(x.iter().zip(&w.x0)) {
+        *d = (*xi - *x0).as_vec3();
     }
     for (i, kind) in kinds.iter().enumerate() {
         match *kind {

@@ -122,8 +122,6 @@ pub(super) enum Start<'a> {
     /// solution; a bad guess costs a large first step, which sends the projection to the
     /// fall-back.
     Shifted(&'a [Vec3]),
-    /// The bodies moved by the warm multipliers' impulses (no last move known).
-    WarmBodies,
     /// Where `x` is (a solution of the fall-back, to be polished).
     Here,
 }
@@ -179,9 +177,6 @@ pub(super) fn solve(
             reusable = fits(&factor[i], sg, prob.kinematic[i]);
         }
     }
-    if let Start::WarmBodies = start {
-        warm_positions(prob, x, seg, step_limit);
-    }
     let mut refactor = !reusable;
     if refactor {
         sized(factor, n);
@@ -228,30 +223,6 @@ struct StepOutcome {
     shifted: f64,
     worst: f64,
     changed: bool,
-}
-
-/// Moves each body's node by the warm multipliers' impulse, `x = x~ - M^-1 J^T lambda`: in
-/// steady flight that repeats the last step's correction, a body's predicted move of some
-/// centimetres against its line, so that Newton starts near the solution. (Line nodes stay: the
-/// same for a node of a fraction of a gram amplifies the directions' small changes to metres.)
-/// A body stays when the move would exceed `step_limit`.
-fn warm_positions(prob: &Problem, x: &mut [DVec3], seg: &mut [Seg], step_limit: f64) {
-    let n = x.len();
-    for i in 0..n {
-        if !prob.body[i] || prob.kinematic[i] {
-            continue;
-        }
-        let p = -seg[i].lam * seg[i].nrm + seg[i + 1].lam * seg[i + 1].nrm;
-        let d = prob.mass[i].inverse().apply(p);
-        if d.length() <= step_limit {
-            x[i] += d;
-            for s in [i, i + 1] {
-                if s >= 1 && s < n {
-                    eval_seg(prob, x, &mut seg[s], s);
-                }
-            }
-        }
-    }
 }
 
 #[inline(always)]
