@@ -78,7 +78,7 @@ use super::line::{
 };
 use super::mass_spring::spring_force;
 use super::strain_limit_direct::{project, ProjectionScratch};
-pub use super::string_xpbd::external_forces;
+pub use super::string_xpbd::{external_forces, external_forces_into};
 
 /// How a node moves during a step.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -116,6 +116,8 @@ fn node_kinds_into(line: &Line, links: &[BodyLink], kinds: &mut Vec<NodeKind>) {
 /// nothing in them outlives a call, so the thread count cannot change a result).
 #[derive(Default)]
 struct StepScratch {
+    /// The external forces on the nodes, N.
+    forces: Vec<Vec3>,
     kinds: Vec<NodeKind>,
     x_old: Vec<Vec3>,
     v_old: Vec<Vec3>,
@@ -147,8 +149,8 @@ fn step_in(
 ) {
     assert!(dt > 0.0 && dt.is_finite(), "CSM step with dt = {dt}");
     let n = line.positions.len();
-    let mut forces = external_forces(line, env);
     let StepScratch {
+        forces,
         kinds,
         x_old,
         v_old,
@@ -157,6 +159,7 @@ fn step_in(
         tensions,
         projection,
     } = scratch;
+    external_forces_into(line, env, forces);
     node_kinds_into(line, links, kinds);
     let kinds = &kinds[..];
     x_old.clone_from(&line.positions);

@@ -29,31 +29,39 @@ fn node_inv_masses(line: &Line, links: &[BodyLink]) -> Vec<f32> {
 /// Each segment's drag (in the wind at its midpoint) goes half to each of its nodes; the gusts
 /// are taken once for all segments ([`AmbientWind::at_time`](super::wind::AmbientWind::at_time)).
 pub fn external_forces(line: &Line, env: &LineEnv) -> Vec<Vec3> {
+    let mut f = Vec::new();
+    external_forces_into(line, env, &mut f);
+    f
+}
+
+/// [`external_forces`] into `f` (its allocation kept: the CSM step calls it every step).
+pub fn external_forces_into(line: &Line, env: &LineEnv, f: &mut Vec<Vec3>) {
     #[cfg(target_arch = "x86_64")]
     if is_x86_feature_detected!("avx") {
         // SAFETY: this CPU has AVX (checked just above).
-        return unsafe { external_forces_avx(line, env) };
+        return unsafe { external_forces_avx(line, env, f) };
     }
-    external_forces_in(line, env)
+    external_forces_in(line, env, f)
 }
 
 /// [`external_forces`] compiled for AVX: the same operations (no fused multiply-adds), so the
 /// same bits, in the three-operand encoding and with the f64 power law four lanes wide.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx")]
-fn external_forces_avx(line: &Line, env: &LineEnv) -> Vec<Vec3> {
-    external_forces_in(line, env)
+fn external_forces_avx(line: &Line, env: &LineEnv, f: &mut Vec<Vec3>) {
+    external_forces_in(line, env, f)
 }
 
 #[inline(always)]
-fn external_forces_in(line: &Line, env: &LineEnv) -> Vec<Vec3> {
+fn external_forces_in(line: &Line, env: &LineEnv, f: &mut Vec<Vec3>) {
     let n = line.positions.len();
     assert!(
         n >= 2 && line.velocities.len() == n && line.masses.len() == n,
         "a line has at least two nodes, each with a velocity and a mass"
     );
     let wind = env.wind.at_time(env.time_s);
-    let mut f: Vec<Vec3> = line.masses.iter().map(|m| env.gravity * *m).collect();
+    f.clear();
+    f.extend(line.masses.iter().map(|m| env.gravity * *m));
     let (pos, vel) = (&line.positions[..n], &line.velocities[..n]);
     // f[0] takes the first segment's half alone; every later node adds its segments in order
     let mut half_before = Vec3::ZERO;
@@ -121,7 +129,6 @@ fn external_forces_in(line: &Line, env: &LineEnv) -> Vec<Vec3> {
         half_before = half;
     }
     f[n - 1] += half_before;
-    f
 }
 
 /// Steps the line by `dt` in `xpbd.substeps` sub-steps of `xpbd.iterations` sweeps each
