@@ -3,14 +3,14 @@
 
 use kitefest_server::experiments::line_exp::{self, LineCase, LineRunSpec};
 use kitefest_server::experiments::quasi_static;
-use kitefest_server::experiments::references;
 use kitefest_server::experiments::stability::{Failure, StabilityDetector};
 use kitefest_server::sim::line::LineMethod;
+use kitefest_server::sim::reference;
 
 #[test]
 fn catenary_reference_of_unit_span() {
     // span 1 m, length 1.2 m, 0.1 N/m: sag 0.2923 m, end tension 0.0762 N
-    let (sag, t) = references::catenary_sag_tension(1.0, 1.2, 0.1);
+    let (sag, t) = reference::catenary_sag_tension(1.0, 1.2, 0.1);
     assert!((sag - 0.2923).abs() < 5e-4, "sag {sag}");
     assert!((t - 0.0762).abs() < 2e-4, "end tension {t}");
 }
@@ -18,16 +18,16 @@ fn catenary_reference_of_unit_span() {
 #[test]
 fn chain_mode_constant() {
     // omega_1 = 1.2024 sqrt(g / L): with L = g the root is 1
-    let w = references::hanging_chain_omega1(9.81, 9.81);
+    let w = reference::hanging_chain_omega(1, 9.81, 9.81);
     assert!((w - 1.2024).abs() < 1e-4, "omega_1 {w}");
-    let w2 = references::hanging_chain_omega1(9.81, 4.0 * 9.81);
+    let w2 = reference::hanging_chain_omega(1, 4.0 * 9.81, 9.81);
     assert!(
         (w2 - 0.6012).abs() < 1e-4,
         "omega_1 halves when L quadruples: {w2}"
     );
     // the J0 used for the mode's initial shape vanishes at the hand (its first zero)
-    assert!(line_exp::bessel_j0(references::BESSEL_J0_FIRST_ZERO).abs() < 1e-9);
-    assert!((line_exp::bessel_j0(1.0) - 0.765_197_686_6).abs() < 1e-9);
+    assert!(reference::bessel_j0(reference::BESSEL_J0_ZEROS[0]).abs() < 1e-9);
+    assert!((reference::bessel_j0(1.0) - 0.765_197_686_6).abs() < 1e-9);
 }
 
 #[test]

@@ -349,7 +349,7 @@ fn every_built_in_scene_loads_and_steps() {
 /// sum. Averaged over 5 s: the line's solver leaves a small jitter on the kite.
 #[test]
 fn steady_flight_balances_the_line_against_aerodynamics_weight_and_tails() {
-    use kitefest_server::sim::aero_table::AeroTable;
+    use kitefest_server::sim::aero::table::AeroTable;
     let mut w = World::from_scene(&scene("thesis-single-table"));
     run(&mut w, 30.0);
     let table = AeroTable::for_aspect_ratio(0.8 / 1.2);

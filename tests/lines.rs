@@ -9,13 +9,13 @@
 use std::path::PathBuf;
 
 use glam::{Mat3, Vec3};
+use kitefest_server::sim::line::mass_spring::stability_limit_s;
 use kitefest_server::sim::line::{
     BodyLink, KiteEnd, Line, LineEnd, LineEnv, LineMethod, LineParams,
 };
-use kitefest_server::sim::mass_spring::stability_limit_s;
 use kitefest_server::sim::reference::{hanging_mass_hand_tension_n, Catenary};
 use kitefest_server::sim::scene::Scene;
-use kitefest_server::sim::wind::AmbientWind;
+use kitefest_server::sim::wind::ambient::AmbientWind;
 use kitefest_server::sim::{AIR_DENSITY_KG_M3, GRAVITY_M_S2};
 
 fn scene(file: &str) -> Scene {
@@ -587,8 +587,8 @@ fn xpbd_iteration_sweep() {
 /// weight; in wind its drag streams it downwind.
 #[test]
 fn tail_hangs_by_its_weight_and_streams_in_wind() {
-    use kitefest_server::sim::mass_spring::{Tail, TailParams};
-    use kitefest_server::sim::wind::WindParams;
+    use kitefest_server::sim::kite::tail::{Tail, TailParams};
+    use kitefest_server::sim::wind::ambient::WindParams;
     let dt = 1.0 / 60.0;
     let params = TailParams::default();
     let length = params.segments as f32 * params.segment_length_m;

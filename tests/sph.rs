@@ -6,11 +6,11 @@ use std::sync::OnceLock;
 
 use glam::Vec3;
 use kitefest_server::experiments::aero_exp;
-use kitefest_server::sim::akinci::SensorSet;
-use kitefest_server::sim::kernels::Kernels;
-use kitefest_server::sim::sph::{SphParams, SphWind};
-use kitefest_server::sim::sph_pairs::PairIsa;
-use kitefest_server::sim::wind::{AmbientWind, WindParams};
+use kitefest_server::sim::wind::ambient::{AmbientWind, WindParams};
+use kitefest_server::sim::wind::sph::akinci::SensorSet;
+use kitefest_server::sim::wind::sph::kernels::Kernels;
+use kitefest_server::sim::wind::sph::pairs::PairIsa;
+use kitefest_server::sim::wind::sph::{SphParams, SphWind};
 use kitefest_server::sim::{KiteView, Scene, World};
 
 const DT: f32 = 1.0 / 60.0;

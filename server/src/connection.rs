@@ -25,15 +25,12 @@ use crate::rate_limit::TokenBucket;
 use crate::room::JoinRequest;
 use crate::room_runner::{ChannelLink, Kick, RoomCmd, RoomHandle};
 use crate::rooms::Rooms;
+use crate::sim::limits::{HAND_SPEED_MAX_M_S, REEL_RATE_MAX_M_S};
 
 /// Time allowed to write the closing `error` message and close frame.
 const CLOSE_WRITE_TIMEOUT: Duration = Duration::from_secs(1);
 /// Time the client gets to answer our close frame before the socket is dropped.
 const CLOSE_REPLY_TIMEOUT: Duration = Duration::from_millis(500);
-/// Fastest hand the server accepts, m/s; faster requests are clamped.
-const MAX_HAND_SPEED_M_S: f32 = 20.0;
-/// Fastest reel the server accepts, m/s; faster requests are clamped.
-const MAX_REEL_RATE_M_S: f32 = 10.0;
 
 /// What every connection shares.
 #[derive(Clone)]
@@ -414,11 +411,11 @@ pub fn check_input(mut i: Input, ranges: &QuantRanges) -> Result<Input, String> 
     }
     if let Some(v) = &mut i.hand_velocity {
         let speed = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-        if speed > MAX_HAND_SPEED_M_S {
-            v.iter_mut().for_each(|c| *c *= MAX_HAND_SPEED_M_S / speed);
+        if speed > HAND_SPEED_MAX_M_S {
+            v.iter_mut().for_each(|c| *c *= HAND_SPEED_MAX_M_S / speed);
         }
     }
-    i.reel_rate_m_s = i.reel_rate_m_s.clamp(-MAX_REEL_RATE_M_S, MAX_REEL_RATE_M_S);
+    i.reel_rate_m_s = i.reel_rate_m_s.clamp(-REEL_RATE_MAX_M_S, REEL_RATE_MAX_M_S);
     i.tug = i.tug.clamp(0.0, 1.0);
     Ok(i)
 }

@@ -5,9 +5,9 @@
 
 use glam::{DVec3, Mat3, Vec3};
 use kitefest_server::experiments::aero_exp::{self, PlateResult, PlateSpec, SphRun};
-use kitefest_server::sim::akinci::{Coupling, SensorSet};
-use kitefest_server::sim::sph::{SphParams, SphWind};
-use kitefest_server::sim::wind::{AmbientWind, WindParams};
+use kitefest_server::sim::wind::ambient::{AmbientWind, WindParams};
+use kitefest_server::sim::wind::sph::akinci::{Coupling, SensorSet};
+use kitefest_server::sim::wind::sph::{SphParams, SphWind};
 use kitefest_server::sim::AIR_DENSITY_KG_M3;
 
 #[derive(clap::Args)]

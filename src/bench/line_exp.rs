@@ -408,7 +408,7 @@ pub fn chart_section(ctx: &ChartCtx) -> anyhow::Result<String> {
         dts.iter().map(|d| format!("1/{:.0}", 1.0 / d)).collect::<Vec<_>>().join(", "),
         segs
     );
-    let (sag_ref, t_ref) = kitefest_server::experiments::references::catenary_sag_tension(
+    let (sag_ref, t_ref) = kitefest_server::sim::reference::catenary_sag_tension(
         line_exp::CATENARY_SPAN_M,
         line_exp::LINE_LENGTH_M,
         line_exp::LINE_WEIGHT_N_PER_M,
@@ -433,7 +433,7 @@ pub fn chart_section(ctx: &ChartCtx) -> anyhow::Result<String> {
          Measured: the chain is released from a 2 % displacement in the shape of that mode, and omega is \
          pi times the number of half periods between the first and last zero crossing of the mode's \
          amplitude over four periods.\n\n![mode](results/lines_mode_error_cost.png)\n\n{}\n",
-        kitefest_server::experiments::references::hanging_chain_omega1(9.81, line_exp::LINE_LENGTH_M),
+        kitefest_server::sim::reference::hanging_chain_omega(1, line_exp::LINE_LENGTH_M, 9.81),
         line_exp::LINE_LENGTH_M,
         budget_table(&mode, &budgets, |r| r.rel_error),
     );
@@ -443,7 +443,7 @@ pub fn chart_section(ctx: &ChartCtx) -> anyhow::Result<String> {
          EA = 25 N is a very soft line (a real 1 mm kite line has EA of order 10 kN, 0.02 % strain here).\n\n\
          ![load](results/lines_load.png)\n\n{}\n{}\n",
         line_exp::LOAD_MASS_KG,
-        kitefest_server::experiments::references::hanging_mass_tension_n(line_exp::LOAD_MASS_KG, line_exp::LINE_LENGTH_M * 0.1 / 9.81, 9.81),
+        kitefest_server::sim::reference::hanging_mass_hand_tension_n(line_exp::LOAD_MASS_KG, 0.1 / 9.81, line_exp::LINE_LENGTH_M, 9.81),
         budget_table(&load, &budgets, |r| r.rel_error),
         strain_words(&load),
     );

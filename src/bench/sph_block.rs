@@ -8,10 +8,10 @@
 use std::time::Instant;
 
 use glam::Vec3;
-use kitefest_server::sim::akinci::SensorSet;
-use kitefest_server::sim::sph::{SphParams, SphWind};
-use kitefest_server::sim::sph_pairs::PairIsa;
-use kitefest_server::sim::wind::{AmbientWind, WindParams};
+use kitefest_server::sim::wind::ambient::{AmbientWind, WindParams};
+use kitefest_server::sim::wind::sph::akinci::SensorSet;
+use kitefest_server::sim::wind::sph::pairs::PairIsa;
+use kitefest_server::sim::wind::sph::{SphParams, SphWind};
 use serde_json::json;
 
 #[derive(clap::Args, Debug)]

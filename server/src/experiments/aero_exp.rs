@@ -12,10 +12,11 @@ use std::time::Instant;
 use glam::{Mat3, Quat, Vec3};
 use serde::Serialize;
 
-use crate::sim::akinci::SensorSet;
-use crate::sim::kite::{AeroModel, BridleParams, Kite, KiteBuild, KiteShape, TailSpec};
-use crate::sim::sph::{SphParams, SphWind};
-use crate::sim::wind::{AmbientWind, WindParams};
+use crate::sim::kite::tail::TailSpec;
+use crate::sim::kite::{AeroModel, BridleParams, Kite, KiteBuild, KiteShape};
+use crate::sim::wind::ambient::{AmbientWind, WindParams};
+use crate::sim::wind::sph::akinci::SensorSet;
+use crate::sim::wind::sph::{SphParams, SphWind};
 use crate::sim::AIR_DENSITY_KG_M3;
 
 /// Area of every plate, m^2: the thesis' 0.8 x 1.2 m kite.

@@ -20,13 +20,13 @@ use std::time::Instant;
 use glam::Vec3;
 use serde::Serialize;
 
-use super::references;
 use super::stability::{Failure, StabilityDetector};
 use crate::sim::line::{
     CsmParams, KiteEnd, Line, LineEnd, LineEnv, LineMethod, LineParams, MassSpringParams,
     XpbdParams,
 };
-use crate::sim::wind::{AmbientWind, WindParams};
+use crate::sim::reference::{self, bessel_j0};
+use crate::sim::wind::ambient::{AmbientWind, WindParams};
 use crate::sim::GRAVITY_M_S2;
 
 /// Line length of every case, m.
@@ -130,12 +130,12 @@ pub fn line_params(method: LineMethod, segments: usize, ea_n: f64) -> LineParams
 }
 
 /// Predicted stability limit of the explicit chain at the line's own spring damping, s: the line
-/// work's [`crate::sim::mass_spring::stability_limit_s`] (about dt < sqrt(m_node / k) =
+/// work's [`crate::sim::line::mass_spring::stability_limit_s`] (about dt < sqrt(m_node / k) =
 /// l0 sqrt(mu / EA) for an undamped chain).
 pub fn explicit_dt_limit_s(segments: usize, ea_n: f64) -> f64 {
     let p = line_params(LineMethod::MassSpring, segments, ea_n);
     let m_node = p.mass_per_length_kg_m * p.segment_length_m;
-    crate::sim::mass_spring::stability_limit_s(
+    crate::sim::line::mass_spring::stability_limit_s(
         m_node,
         p.mass_spring.k_n_per_m,
         p.mass_spring.damping_n_s_per_m,
@@ -235,24 +235,13 @@ fn parabola_nodes(span: f64, length: f64, n: usize) -> Vec<Vec3> {
     nodes
 }
 
-/// J0 by its power series (enough terms for arguments up to about 3).
-pub fn bessel_j0(x: f64) -> f64 {
-    let q = -0.25 * x * x;
-    let (mut term, mut sum) = (1.0, 1.0);
-    for k in 1..30 {
-        term *= q / (k as f64 * k as f64);
-        sum += term;
-    }
-    sum
-}
-
 /// Default simulated time of a case, s.
 pub fn default_sim_seconds(case: LineCase) -> f64 {
     match case {
         LineCase::Catenary => 6.0,
         LineCase::Mode => {
             4.0 * 2.0 * std::f64::consts::PI
-                / references::hanging_chain_omega1(GRAVITY_M_S2 as f64, LINE_LENGTH_M)
+                / reference::hanging_chain_omega(1, LINE_LENGTH_M, GRAVITY_M_S2 as f64)
         }
         LineCase::Load => 4.0,
         LineCase::Swing => 3.0,
@@ -289,8 +278,8 @@ pub fn run_line(spec: LineRunSpec) -> LineRunResult {
             l.positions[0] = p;
             for i in 1..=n {
                 let z = length - i as f64 * l0;
-                let x = amp
-                    * bessel_j0(references::BESSEL_J0_FIRST_ZERO * (z.max(0.0) / length).sqrt());
+                let x =
+                    amp * bessel_j0(reference::BESSEL_J0_ZEROS[0] * (z.max(0.0) / length).sqrt());
                 let dx = x - p.x as f64;
                 let dy = (l0 * l0 - dx * dx).max(0.0).sqrt();
                 p = Vec3::new(x as f32, p.y - dy as f32, 0.0);
@@ -337,8 +326,7 @@ pub fn run_line(spec: LineRunSpec) -> LineRunResult {
     let phi: Vec<f64> = (0..=n)
         .map(|i| {
             bessel_j0(
-                references::BESSEL_J0_FIRST_ZERO
-                    * ((length - i as f64 * l0).max(0.0) / length).sqrt(),
+                reference::BESSEL_J0_ZEROS[0] * ((length - i as f64 * l0).max(0.0) / length).sqrt(),
             )
         })
         .collect();
@@ -406,12 +394,12 @@ pub fn run_line(spec: LineRunSpec) -> LineRunResult {
     let (reference, tension_ref) = match spec.case {
         LineCase::Catenary => {
             let (sag, t) =
-                references::catenary_sag_tension(CATENARY_SPAN_M, length, LINE_WEIGHT_N_PER_M);
+                reference::catenary_sag_tension(CATENARY_SPAN_M, length, LINE_WEIGHT_N_PER_M);
             (sag, Some(t))
         }
-        LineCase::Mode => (references::hanging_chain_omega1(g, length), None),
+        LineCase::Mode => (reference::hanging_chain_omega(1, length, g), None),
         LineCase::Load | LineCase::Swing => (
-            references::hanging_mass_tension_n(LOAD_MASS_KG, mass_per_length_kg_m() * length, g),
+            reference::hanging_mass_hand_tension_n(LOAD_MASS_KG, mass_per_length_kg_m(), length, g),
             None,
         ),
     };

@@ -13,9 +13,9 @@ use glam::Vec3;
 use serde::Serialize;
 
 use super::stability::{Failure, StabilityDetector};
-use crate::sim::akinci::SensorSet;
-use crate::sim::sph::{SphParams, SphWind};
-use crate::sim::wind::{AmbientWind, WindParams};
+use crate::sim::wind::ambient::{AmbientWind, WindParams};
+use crate::sim::wind::sph::akinci::SensorSet;
+use crate::sim::wind::sph::{SphParams, SphWind};
 
 /// One run of the stability experiment.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]

@@ -1,40 +1,34 @@
 //! The physics of kitefest, after the thesis "A Kite Simulation System using Position-based
 //! Method" (Liu 2017) and the coefficient-table model of Okamoto et al. 2009.
 //!
-//! One concept per file, named after its paper or thesis section:
-//! - [`world`]: [`World`] and its `step`, the stages of a tick in order.
-//! - [`line`]: the kite line, shared by its three methods: [`string_csm`] (Chain Shape Matching,
-//!   thesis ch. 4; its strain limiting in [`strain_limit_direct`]), [`string_xpbd`] (XPBD,
-//!   Macklin 2016) and [`mass_spring`] (explicit springs; also the tails).
-//! - [`kite`]: rigid kites, their sensors and bridle (thesis ch. 6); [`kite_tail`]: their tails.
-//! - [`aero_table`]: coefficient-table aerodynamics (Okamoto 2009).
-//! - [`sph`], [`kernels`], [`grid`], [`akinci`]: SPH wind and its one-layer sensor coupling (ch. 5);
-//!   [`sph_pairs`]: its two pair loops, scalar and SIMD.
-//! - [`wind`]: ambient wind: profile with height, seeded gusts; [`power_law`]: its power law for
-//!   four heights at once.
-//! - [`scene`]: TOML scene files into a [`World`].
+//! One home per concept, grouped by what a reader looks for:
+//! - [`world`]: [`World`] and its `step`, the stages of a tick in order (read this first).
+//! - [`line`]: the kite line shared by every method (nodes, the bodies on it, tension, reel),
+//!   its shared [`line::forces`] (weight, drag, rope springs), and the methods that step it:
+//!   [`line::csm`] (Chain Shape Matching, thesis ch. 4) with [`line::strain_limit`] (the direct
+//!   projection and the thesis' sweeps), [`line::xpbd`] (XPBD, Macklin 2016) and
+//!   [`line::mass_spring`] (explicit springs, the stability baseline).
+//! - [`kite`]: rigid kites, their sensors and bridle (thesis ch. 6), and [`kite::tail`]: the
+//!   thesis' mass-spring tails (eq. 6.1) and the cheaper position-based ones.
+//! - [`aero`]: aerodynamics of the sail without SPH wind, one file per rung
+//!   ([`aero::table`]: Okamoto 2009).
+//! - [`wind`]: the ambient wind ([`wind::ambient`], profile and gusts) and the SPH wind of
+//!   ch. 5 ([`wind::sph`]: equation of state, kernels, grid, pair loops, the Akinci coupling).
+//! - [`scene`]: TOML scene files into a [`World`]; [`limits`]: the bounds every layer shares.
 //! - [`quarantine`]: non-finite state contained per kite.
-//! - [`reference`]: analytic references (catenary, hanging mass, hanging chain modes) for tests.
+//! - [`reference`]: analytic references (catenary, hanging mass, hanging chain modes, Bessel J0).
+//! - [`rng`]: the one seeded generator (splitmix64).
 //!
 //! Conventions: SI units, y up, x downwind of the default wind, f32 state.
 
-pub mod aero_table;
-pub mod akinci;
-pub mod grid;
-pub mod kernels;
+pub mod aero;
 pub mod kite;
-pub mod kite_tail;
+pub mod limits;
 pub mod line;
-pub mod mass_spring;
-pub mod power_law;
 pub mod quarantine;
 pub mod reference;
+pub mod rng;
 pub mod scene;
-pub mod sph;
-pub mod sph_pairs;
-pub mod strain_limit_direct;
-pub mod string_csm;
-pub mod string_xpbd;
 pub mod wind;
 pub mod world;
 

@@ -123,6 +123,25 @@ pub fn hanging_chain_omega(n: usize, length_m: f64, g_m_s2: f64) -> f64 {
     0.5 * BESSEL_J0_ZEROS[n - 1] * (g_m_s2 / length_m).sqrt()
 }
 
+/// Catenary of a line pinned at two supports at the same height `span_m` apart:
+/// (sag at mid-span m, end tension N).
+pub fn catenary_sag_tension(span_m: f64, length_m: f64, w_n_per_m: f64) -> (f64, f64) {
+    let c = Catenary::solve(span_m, 0.0, length_m, w_n_per_m);
+    (c.sag_mid_m(), c.tension_first_n())
+}
+
+/// J0 by its power series (enough terms for arguments up to about 3: the shape of a hanging
+/// chain's lowest mode is `J0(j_0,1 sqrt(z / L))`).
+pub fn bessel_j0(x: f64) -> f64 {
+    let q = -0.25 * x * x;
+    let (mut term, mut sum) = (1.0, 1.0);
+    for k in 1..30 {
+        term *= q / (k as f64 * k as f64);
+        sum += term;
+    }
+    sum
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -5,12 +5,14 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::kite::{AeroModel, BridleParams, KiteBuild, KiteShape, TailSpec};
+use super::kite::tail::TailSpec;
+use super::kite::{AeroModel, BridleParams, KiteBuild, KiteShape};
+use super::limits::{SENSORS_PER_SIDE_MAX, SENSORS_PER_SIDE_MIN};
 
 use super::line::{
     CsmParams, KiteEnd, LineEnd, LineMethod, LineParams, MassSpringParams, XpbdParams,
 };
-use super::wind::WindParams;
+use super::wind::ambient::WindParams;
 
 /// A refused scene: which field, and what is wrong with it.
 #[derive(Debug, thiserror::Error)]
@@ -53,7 +55,7 @@ pub struct Scene {
     pub lines: Vec<LineSpec>,
     /// SPH wind of the `aero = "sph"` kites (thesis ch. 5); default the thesis' preset.
     #[serde(default)]
-    pub sph: super::sph::SphParams,
+    pub sph: super::wind::sph::SphParams,
 }
 
 fn default_dt() -> f32 {
@@ -278,11 +280,11 @@ impl Scene {
             self.wind.reference_height_m,
         )?;
         match self.wind.profile {
-            super::wind::WindProfile::Uniform => {}
-            super::wind::WindProfile::Power { exponent } => {
+            super::wind::ambient::WindProfile::Uniform => {}
+            super::wind::ambient::WindProfile::Power { exponent } => {
                 range("wind.profile.exponent".into(), exponent, 0.0, 0.6)?
             }
-            super::wind::WindProfile::Log { roughness_m } => {
+            super::wind::ambient::WindProfile::Log { roughness_m } => {
                 range("wind.profile.roughness_m".into(), roughness_m, 1e-4, 2.0)?
             }
         }
@@ -376,10 +378,13 @@ impl Scene {
                 0.0,
                 1.0,
             )?;
-            if !(2..=64).contains(&k.sensors_per_side) {
+            if !(SENSORS_PER_SIDE_MIN..=SENSORS_PER_SIDE_MAX).contains(&k.sensors_per_side) {
                 return Err(bad(
                     f("sensors_per_side"),
-                    format!("must be in 2..=64, got {}", k.sensors_per_side),
+                    format!(
+                        "must be in {SENSORS_PER_SIDE_MIN}..={SENSORS_PER_SIDE_MAX}, got {}",
+                        k.sensors_per_side
+                    ),
                 ));
             }
             range(

@@ -19,13 +19,14 @@ use std::time::Instant;
 use glam::{Quat, Vec3};
 use rayon::prelude::*;
 
-use super::akinci::SensorSet;
 use super::kite::{AeroModel, Kite};
+use super::limits::{HAND_SPEED_MAX_M_S, REEL_RATE_MAX_M_S, TUG_DISTANCE_M, TUG_DURATION_S};
 use super::line::{BodyLink, Line, LineEnd, LineEnv, LineMethod, LineParams};
 use super::quarantine;
 use super::scene::{KiteSpec, LineSpec, Scene};
-use super::sph::{SphWind, StepStats};
-use super::wind::AmbientWind;
+use super::wind::ambient::AmbientWind;
+use super::wind::sph::akinci::SensorSet;
+use super::wind::sph::{SphWind, StepStats};
 use super::{KiteId, AIR_DENSITY_KG_M3, GRAVITY_M_S2};
 
 /// What a pilot does this tick (the server converts wire inputs to this).
@@ -117,13 +118,6 @@ impl StageTimings {
             .collect()
     }
 }
-
-/// How far and how long a full tug pulls the hand back, m and s.
-const TUG_DISTANCE_M: f32 = 0.5;
-const TUG_DURATION_S: f32 = 0.3;
-/// Fastest a hand moves towards its target, m/s, and fastest reel, m/s.
-const HAND_SPEED_M_S: f32 = 5.0;
-const REEL_SPEED_M_S: f32 = 5.0;
 
 /// One line with what the world keeps about it.
 struct LineSlot {
@@ -315,7 +309,7 @@ impl World {
         let line = self.add_line(&spec);
         let mut kite = KiteSpec::default_rectangle(name, color, &line_name);
         // a festival pilot's kite: position-based tails, a tenth of the mass-spring tails' cost
-        kite.tails.model = super::kite::TailModel::Pbd;
+        kite.tails.model = super::kite::tail::TailModel::Pbd;
         self.attach_kite(&kite, line)
     }
 
@@ -501,16 +495,18 @@ impl World {
             let li = self.kites[k].line;
             let slot = &mut self.lines[li];
             if let Some(target) = input.hand_target.filter(|t| t.is_finite()) {
-                slot.hand += (target - slot.hand).clamp_length_max(HAND_SPEED_M_S * dt);
+                slot.hand += (target - slot.hand).clamp_length_max(HAND_SPEED_MAX_M_S * dt);
             } else if let Some(v) = input.hand_velocity.filter(|v| v.is_finite()) {
-                slot.hand += v.clamp_length_max(HAND_SPEED_M_S) * dt;
+                slot.hand += v.clamp_length_max(HAND_SPEED_MAX_M_S) * dt;
             }
             slot.hand.y = slot.hand.y.max(0.0);
             if input.tug.is_finite() && input.tug > 0.0 && slot.tug.is_none() {
                 slot.tug = Some((0.0, input.tug.min(1.0)));
             }
             let rate = if input.reel_rate_m_s.is_finite() {
-                input.reel_rate_m_s.clamp(-REEL_SPEED_M_S, REEL_SPEED_M_S)
+                input
+                    .reel_rate_m_s
+                    .clamp(-REEL_RATE_MAX_M_S, REEL_RATE_MAX_M_S)
             } else {
                 0.0
             };

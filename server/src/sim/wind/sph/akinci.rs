@@ -29,7 +29,7 @@ use rayon::prelude::*;
 
 use super::grid::NeighbourGrid;
 use super::kernels::Kernels;
-use super::sph::SphParams;
+use super::SphParams;
 
 /// The sensor particles of every SPH kite, struct of arrays. The world fills the inputs each step;
 /// the wind fills `forces`.

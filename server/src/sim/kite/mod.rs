@@ -38,10 +38,14 @@
 use glam::{Mat3, Quat, Vec3, Vec4};
 use serde::{Deserialize, Serialize};
 
-use super::aero_table::{AeroTable, Vec3x4};
-pub use super::kite_tail::{TailBody, TailChain, TailModel, TailSpec};
+use super::aero::table::{AeroTable, Vec3x4};
+use super::limits::{SENSORS_PER_SIDE_MAX, SENSORS_PER_SIDE_MIN};
 use super::line::{BodyLink, LineEnv};
 use super::quarantine::all_finite;
+
+pub mod tail;
+
+use tail::{TailBody, TailSpec};
 
 /// Which aerodynamics gives a kite its sensor forces.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -303,8 +307,8 @@ impl Kite {
         toward_hand: Vec3,
     ) -> Kite {
         assert!(
-            (2..=64).contains(&build.sensors_per_side),
-            "a kite needs 2 x 2 to 64 x 64 sensors per face"
+            (SENSORS_PER_SIDE_MIN..=SENSORS_PER_SIDE_MAX).contains(&build.sensors_per_side),
+            "a kite needs {SENSORS_PER_SIDE_MIN} x {SENSORS_PER_SIDE_MIN} to {SENSORS_PER_SIDE_MAX} x {SENSORS_PER_SIDE_MAX} sensors per face"
         );
         let (w, h, n) = (build.width_m, build.height_m, build.sensors_per_side);
         let (mut faces, mut pos, mut area) = (Vec::new(), Vec::new(), Vec::new());
@@ -583,8 +587,8 @@ impl Kite {
         let omega_b = rot_t * self.state.omega;
         let mut f_sum = Vec3::ZERO;
         let mut m_sum = Vec3::ZERO;
-        let mut w_chord = [0f32; 64];
-        let mut w_span = [0f32; 64];
+        let mut w_chord = [0f32; SENSORS_PER_SIDE_MAX];
+        let mut w_span = [0f32; SENSORS_PER_SIDE_MAX];
         let (mut damp_lin, mut damp_ang) = (Mat3::ZERO, Mat3::ZERO);
         for face in &self.faces {
             let n = face.n;

@@ -6,9 +6,10 @@
 //! the impulses the constraints apply to a body is its `positional_impulse`, and its tension is
 //! |impulse| / dt^2 (the constraint multiplier as a force).
 
-use glam::{DVec3, Vec3, Vec4};
+use glam::{DVec3, Vec3};
 
-use super::line::{segment_drag, BodyLink, Line, LineEnd, LineEnv};
+use super::forces::external_forces;
+use super::{BodyLink, Line, LineEnd, LineEnv};
 
 /// Per-node inverse masses for this step: hand 0, fixed end 0, linked nodes from their body.
 fn node_inv_masses(line: &Line, links: &[BodyLink]) -> Vec<f32> {
@@ -22,113 +23,6 @@ fn node_inv_masses(line: &Line, links: &[BodyLink]) -> Vec<f32> {
         w[l.node] = f32::NAN; // marker: resolved per direction from the body
     }
     w
-}
-
-/// Explicit external forces on the nodes (gravity and line drag), lumped to nodes, N.
-///
-/// Each segment's drag (in the wind at its midpoint) goes half to each of its nodes; the gusts
-/// are taken once for all segments ([`AmbientWind::at_time`](super::wind::AmbientWind::at_time)).
-pub fn external_forces(line: &Line, env: &LineEnv) -> Vec<Vec3> {
-    let mut f = Vec::new();
-    external_forces_into(line, env, &mut f);
-    f
-}
-
-/// [`external_forces`] into `f` (its allocation kept: the CSM step calls it every step).
-pub fn external_forces_into(line: &Line, env: &LineEnv, f: &mut Vec<Vec3>) {
-    #[cfg(target_arch = "x86_64")]
-    if is_x86_feature_detected!("avx") {
-        // SAFETY: this CPU has AVX (checked just above).
-        return unsafe { external_forces_avx(line, env, f) };
-    }
-    external_forces_in(line, env, f)
-}
-
-/// [`external_forces`] compiled for AVX: the same operations (no fused multiply-adds), so the
-/// same bits, in the three-operand encoding and with the f64 power law four lanes wide.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx")]
-fn external_forces_avx(line: &Line, env: &LineEnv, f: &mut Vec<Vec3>) {
-    external_forces_in(line, env, f)
-}
-
-#[inline(always)]
-fn external_forces_in(line: &Line, env: &LineEnv, f: &mut Vec<Vec3>) {
-    let n = line.positions.len();
-    assert!(
-        n >= 2 && line.velocities.len() == n && line.masses.len() == n,
-        "a line has at least two nodes, each with a velocity and a mass"
-    );
-    let wind = env.wind.at_time(env.time_s);
-    f.clear();
-    f.extend(line.masses.iter().map(|m| env.gravity * *m));
-    let (pos, vel) = (&line.positions[..n], &line.velocities[..n]);
-    // f[0] takes the first segment's half alone; every later node adds its segments in order
-    let mut half_before = Vec3::ZERO;
-    let segments = n - 1;
-    let lanes = segments - segments % 4;
-    // Four segments at a time, each lane with `segment_drag`'s operations in its order (so the
-    // same bits): `0.5 rho cd d len speed normal`, zero for a segment of no length. The wind's
-    // power law comes from `speeds_at_x4`, within 1 ulp of `powf` (the same bits but for one
-    // height in some two thousand); the last segments (fewer than four) take `velocity_at`.
-    let p = &line.params;
-    let k = 0.5 * env.air_density_kg_m3 * p.drag_coefficient * p.diameter_m;
-    let (dir, half) = (wind.direction(), Vec4::splat(0.5));
-    for i in (0..lanes).step_by(4) {
-        // the five nodes of the four segments: one bounds check for each array
-        let (pw, vw): (&[Vec3; 5], &[Vec3; 5]) = (
-            pos[i..i + 5].try_into().expect("five nodes"),
-            vel[i..i + 5].try_into().expect("five nodes"),
-        );
-        let lane = |v: &[Vec3; 5], o: usize, c: usize| {
-            Vec4::new(v[o][c], v[o + 1][c], v[o + 2][c], v[o + 3][c])
-        };
-        let (ax, ay, az) = (lane(pw, 0, 0), lane(pw, 0, 1), lane(pw, 0, 2));
-        let (bx, by, bz) = (lane(pw, 1, 0), lane(pw, 1, 1), lane(pw, 1, 2));
-        let mid_y = half * (ay + by);
-        let (vx, vy, vz) = (
-            half * (lane(vw, 0, 0) + lane(vw, 1, 0)),
-            half * (lane(vw, 0, 1) + lane(vw, 1, 1)),
-            half * (lane(vw, 0, 2) + lane(vw, 1, 2)),
-        );
-        let speed = wind.speeds_at_x4(mid_y);
-        let (wx, wy, wz) = (dir.x * speed, dir.y * speed, dir.z * speed);
-        let (dx, dy, dz) = (bx - ax, by - ay, bz - az);
-        let len = (dx * dx + dy * dy + dz * dz).sqrt();
-        let (tx, ty, tz) = (dx / len, dy / len, dz / len);
-        let (rx, ry, rz) = (wx - vx, wy - vy, wz - vz);
-        let along = rx * tx + ry * ty + rz * tz;
-        let (nx, ny, nz) = (rx - tx * along, ry - ty * along, rz - tz * along);
-        let normal_speed = (nx * nx + ny * ny + nz * nz).sqrt();
-        let scale = k * len * normal_speed;
-        let none = len.cmple(Vec4::ZERO);
-        let drag = |c: Vec4| (half * Vec4::select(none, Vec4::ZERO, scale * c)).to_array();
-        let (hx, hy, hz) = (drag(nx), drag(ny), drag(nz));
-        let fw: &mut [Vec3; 4] = (&mut f[i..i + 4]).try_into().expect("four nodes");
-        for (l, fs) in fw.iter_mut().enumerate() {
-            let h = Vec3::new(hx[l], hy[l], hz[l]);
-            *fs = if i + l == 0 {
-                *fs + h
-            } else {
-                *fs + half_before + h
-            };
-            half_before = h;
-        }
-    }
-    for i in lanes..segments {
-        let (a, b) = (pos[i], pos[i + 1]);
-        let mid = 0.5 * (a + b);
-        let v = 0.5 * (vel[i] + vel[i + 1]);
-        let d = segment_drag(a, b, v, wind.velocity_at(mid), p, env.air_density_kg_m3);
-        let half = 0.5 * d;
-        f[i] = if i == 0 {
-            f[i] + half
-        } else {
-            f[i] + half_before + half
-        };
-        half_before = half;
-    }
-    f[n - 1] += half_before;
 }
 
 /// Steps the line by `dt` in `xpbd.substeps` sub-steps of `xpbd.iterations` sweeps each

@@ -6,7 +6,7 @@
 use glam::Vec3;
 
 use super::SphWind;
-use crate::sim::wind::AmbientWind;
+use crate::sim::wind::ambient::AmbientWind;
 
 impl SphWind {
     /// Stable partition: SPH particles (upstream of the far wake) first, the far wake after.
@@ -177,12 +177,7 @@ impl SphWind {
 
     /// Uniform in [-1, 1) (splitmix64).
     fn uniform(&mut self) -> f32 {
-        self.rng = self.rng.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.rng;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^= z >> 31;
-        ((z >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+        crate::sim::rng::signed_unit_f32(&mut self.rng)
     }
 
     fn region(&self, ambient: &AmbientWind) -> Option<Region> {

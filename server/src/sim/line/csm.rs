@@ -13,7 +13,7 @@
 //! 4. strain limiting: every segment longer than `(1 + max_strain) l0` is brought back, by
 //!    [`StrainLimiting::Direct`] (default: the mass-weighted projection of the whole line onto
 //!    its length limits, a body's generalised mass included, solved by Newton steps in
-//!    [`strain_limit_direct`](super::strain_limit_direct)) or by the thesis' sweeps
+//!    [`strain_limit::direct`](super::strain_limit::direct)) or by the thesis' sweeps
 //!    ([`StrainLimiting::Sweep`], Fig. 4.4: the far node of a stretched segment is pulled back
 //!    along the segment, from the hand towards the far end);
 //! 5. velocities from the positions, and the tensions.
@@ -72,45 +72,14 @@ use std::cell::RefCell;
 
 use glam::{DVec3, Vec3};
 
-use super::line::{
+use super::forces::{external_forces_into, spring_force};
+use super::strain_limit::direct::{project, ProjectionScratch};
+use super::strain_limit::sweep::sweep_strain_limit;
+use super::strain_limit::{node_kinds_into, NodeKind};
+use super::{
     segment_tensions_into, BodyLink, KiteEnd, Line, LineEnd, LineEnv, SegmentTensionScratch,
     StrainLimiting,
 };
-use super::mass_spring::spring_force;
-use super::strain_limit_direct::{project, ProjectionScratch};
-pub use super::string_xpbd::{external_forces, external_forces_into};
-
-/// How a node moves during a step.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) enum NodeKind {
-    /// The hand: kinematic.
-    Hand,
-    /// A line node moved by the solver.
-    Free,
-    /// Pinned at a point.
-    Fixed,
-    /// Carries the body of `links[k]`.
-    Body(usize),
-}
-
-#[cfg(test)]
-fn node_kinds(line: &Line, links: &[BodyLink]) -> Vec<NodeKind> {
-    let mut kinds = Vec::new();
-    node_kinds_into(line, links, &mut kinds);
-    kinds
-}
-
-fn node_kinds_into(line: &Line, links: &[BodyLink], kinds: &mut Vec<NodeKind>) {
-    let n = line.positions.len();
-    refill(kinds, n, NodeKind::Free);
-    if let LineEnd::Fixed { .. } = line.end {
-        kinds[n - 1] = NodeKind::Fixed;
-    }
-    for (k, l) in links.iter().enumerate() {
-        kinds[l.node] = NodeKind::Body(k);
-    }
-    kinds[0] = NodeKind::Hand;
-}
 
 /// Working arrays of a step, kept per thread so that a step allocates little (scratch only:
 /// nothing in them outlives a call, so the thread count cannot change a result).
@@ -130,10 +99,6 @@ struct StepScratch {
 thread_local! {
     static STEP_SCRATCH: RefCell<StepScratch> = RefCell::new(StepScratch::default());
 }
-
-/// Sweeps of strain limiting (hand to end, then end to hand) when a fixed end or a body inside
-/// the line holds it from the far side too; the last sweep always runs from the hand.
-const ANCHORED_SWEEPS: usize = 4;
 
 pub fn step(line: &mut Line, dt: f32, env: &LineEnv, hand: Vec3, links: &mut [BodyLink]) {
     STEP_SCRATCH.with(|s| step_in(line, dt, env, hand, links, &mut s.borrow_mut()));
@@ -253,32 +218,12 @@ fn step_in(
     report_tensions(line, kinds, links, v_old, &forces, dt, tensions);
 }
 
-/// The thesis' strain limiting (Fig. 4.4) by sweeps over segments `0..last`.
-fn sweep_strain_limit(line: &mut Line, kinds: &[NodeKind], links: &mut [BodyLink], last: usize) {
-    // Fig. 4.4's single sweep from the hand moves only the far node of each segment, so nothing
-    // beyond the hand ever pulls the line: with a kite on the end the line hangs from the hand
-    // as if free and the kite is yanked about by its end (measured: 2900 N reported for a 30 N
-    // pull). A kite or a fixed point holds the line from the far side too, so then sweeps from
-    // both ends alternate; the last one runs from the hand.
-    let anchored = kinds.iter().enumerate().any(|(i, k)| match k {
-        NodeKind::Fixed => true,
-        NodeKind::Body(_) => i <= last,
-        _ => false,
-    });
-    let sweeps = if anchored { ANCHORED_SWEEPS } else { 0 };
-    for _ in 0..sweeps {
-        strain_limit(line, kinds, links, last, true);
-        strain_limit(line, kinds, links, last, false);
-    }
-    strain_limit(line, kinds, links, last, true);
-}
-
 /// Hand and end tensions from the motion of the line. The hand holds everything the line's
 /// momentum balance needs: `H = sum(m dv / dt - f) + sum(p_body) / dt^2` over the free nodes and
 /// the bodies' impulses (exact in statics: a hanging mass gives its weight plus the line's, a
 /// kite its pull). With a fixed end the same balance is split between pulls along the two end
 /// segments (+1.6 % on `line-catenary`). The per-segment tensions (`Line::segment_tensions_n`)
-/// are the least-squares string fit of the motion ([`segment_tensions`](super::line::segment_tensions)), which node jitter
+/// are the least-squares string fit of the motion ([`segment_tensions`](super::segment_tensions)), which node jitter
 /// biases low (7 to 28 % on pinned catenaries); they are fitted only for a line without a body
 /// at its far end (zero otherwise), whose end tension is that body's pull.
 fn report_tensions(
@@ -482,81 +427,10 @@ pub struct GoalScratch {
     regions: Vec<(DVec3, DVec3)>,
 }
 
-/// One sweep of strain limiting (thesis Fig. 4.4) over segments `0..last` (exclusive of
-/// `last`), from the hand (`forward`) or from the far end. A segment longer than
-/// `(1 + max_strain) l0` is shortened along itself: between two line nodes the whole correction
-/// goes to the node away from where the sweep started (its other node was just limited, the
-/// "propagation direction" of Fig. 4.4); the hand and a fixed end never move; a body shares the
-/// correction with a line node by inverse mass (generalised, [`BodyLink::inv_mass_along`]) and
-/// takes all of it from a line node behind the sweep. A body's share is added to its
-/// `positional_impulse`.
-pub(crate) fn strain_limit(
-    line: &mut Line,
-    kinds: &[NodeKind],
-    links: &mut [BodyLink],
-    last: usize,
-    forward: bool,
-) {
-    let max_strain = line.params.csm.max_strain.max(0.0);
-    for k in 0..last {
-        let s = if forward { k } else { last - 1 - k };
-        let (a, b) = (s, s + 1);
-        let d = line.positions[b] - line.positions[a];
-        let len = d.length();
-        let l_max = (1.0 + max_strain) * line.rest_lengths[s];
-        if len <= l_max || len <= 0.0 {
-            continue;
-        }
-        let nrm = d / len;
-        // the node the sweep came from holds still unless it is a body
-        let (behind, ahead) = if forward { (a, b) } else { (b, a) };
-        let w = |i: usize, is_behind: bool| -> f32 {
-            match kinds[i] {
-                NodeKind::Hand | NodeKind::Fixed => 0.0,
-                NodeKind::Body(k) => links[k].inv_mass_along(nrm),
-                NodeKind::Free => {
-                    if is_behind {
-                        0.0
-                    } else {
-                        1.0 / line.masses[i]
-                    }
-                }
-            }
-        };
-        let w_behind = w(behind, true);
-        let w_ahead = w(ahead, false);
-        let w_sum = if forward {
-            (w_behind, w_ahead)
-        } else {
-            (w_ahead, w_behind)
-        };
-        let (wa, wb) = w_sum;
-        let denom = wa + wb;
-        if denom <= 0.0 {
-            continue;
-        }
-        // impulse magnitude, kg m: node a moves +wa p along nrm, node b moves -wb p
-        let p = (len - l_max) / denom;
-        line.positions[a] += wa * p * nrm;
-        line.positions[b] -= wb * p * nrm;
-        if let NodeKind::Body(k) = kinds[a] {
-            links[k].positional_impulse += p * nrm;
-        }
-        if let NodeKind::Body(k) = kinds[b] {
-            links[k].positional_impulse -= p * nrm;
-        }
-    }
-}
-
-/// Clears `v` and fills it with `len` copies of `value`, keeping its allocation.
-fn refill<T: Clone>(v: &mut Vec<T>, len: usize, value: T) {
-    v.clear();
-    v.resize(len, value);
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::line::strain_limit::node_kinds;
     use crate::sim::scene::Scene;
 
     fn line(n_seg: usize, end: LineEnd) -> Line {
@@ -639,7 +513,8 @@ mod tests {
             &mut ProjectionScratch::default(),
         );
         assert!(
-            l.max_strain() < 2.0 * crate::sim::strain_limit_direct::CONVERGED_FRACTION as f32,
+            l.max_strain()
+                < 2.0 * crate::sim::line::strain_limit::direct::CONVERGED_FRACTION as f32,
             "strain {}",
             l.max_strain()
         );

@@ -25,7 +25,7 @@ use std::sync::OnceLock;
 
 use glam::{Mat4, Vec3, Vec4};
 
-const CSV: &str = include_str!("../../data/okamoto2009_kite_coefficients.csv");
+const CSV: &str = include_str!("../../../data/okamoto2009_kite_coefficients.csv");
 /// CD of a square flat plate normal to the flow (Hoerner; `flat_plate_ar1_windtunnel.csv`).
 pub const CD_NORMAL_PLATE: f32 = 1.17;
 const AR_LOW: f32 = 0.68;

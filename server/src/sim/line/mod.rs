@@ -16,7 +16,13 @@
 use glam::{Mat3, Vec3};
 use serde::{Deserialize, Serialize};
 
-use super::wind::AmbientWind;
+use super::wind::ambient::AmbientWind;
+
+pub mod csm;
+pub mod forces;
+pub mod mass_spring;
+pub mod strain_limit;
+pub mod xpbd;
 
 /// Which algorithm steps a line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -224,7 +230,7 @@ pub struct Line {
     /// next step's first guess; zero otherwise).
     pub projection_shift_m: Vec<Vec3>,
     /// CSM's direct projection: its last factored Newton matrix, reused by the next steps.
-    pub projection_factors: super::strain_limit_direct::Factors,
+    pub projection_factors: strain_limit::direct::Factors,
 }
 
 impl Line {
@@ -292,9 +298,9 @@ impl Line {
             l.tension_n = 0.0;
         }
         match self.params.method {
-            LineMethod::Xpbd => super::string_xpbd::step(self, dt, env, hand, links),
-            LineMethod::Csm => super::string_csm::step(self, dt, env, hand, links),
-            LineMethod::MassSpring => super::mass_spring::step_line(self, dt, env, hand, links),
+            LineMethod::Xpbd => xpbd::step(self, dt, env, hand, links),
+            LineMethod::Csm => csm::step(self, dt, env, hand, links),
+            LineMethod::MassSpring => mass_spring::step_line(self, dt, env, hand, links),
         }
     }
 
@@ -496,26 +502,4 @@ pub fn segment_tensions_into(
     for j in (0..m - 1).rev() {
         t[j] = (rhs[j] - upper[j] * t[j + 1]) / diag[j];
     }
-}
-
-/// Aerodynamic drag on the segment from `a` to `b` moving at `v_seg`: cylinder cross-flow drag of
-/// the relative wind's component normal to the segment (independence principle). Returns N.
-pub fn segment_drag(
-    a: Vec3,
-    b: Vec3,
-    v_seg: Vec3,
-    wind: Vec3,
-    params: &LineParams,
-    air_density: f32,
-) -> Vec3 {
-    let d = b - a;
-    let len = d.length();
-    if len <= 0.0 {
-        return Vec3::ZERO;
-    }
-    let t = d / len;
-    let rel = wind - v_seg;
-    let normal = rel - t * rel.dot(t);
-    let speed = normal.length();
-    0.5 * air_density * params.drag_coefficient * params.diameter_m * len * speed * normal
 }

@@ -28,8 +28,8 @@
 
 use glam::{DMat3, DVec3};
 
-use super::line::{BodyLink, Line};
-use super::string_csm::NodeKind;
+use super::NodeKind;
+use crate::sim::line::{BodyLink, Line};
 
 mod augmented;
 mod kkt;

@@ -8,6 +8,7 @@
 use glam::{Vec3, Vec4};
 
 use super::power_law;
+use crate::sim::rng::unit_f32;
 use serde::{Deserialize, Serialize};
 
 /// How the wind speed grows with height above the ground.
@@ -91,16 +92,6 @@ pub struct AmbientWind {
     cached_speed_factor: f32,
 }
 
-/// splitmix64: a tiny, well-mixed generator; enough for drawing gust modes from a seed.
-fn splitmix(state: &mut u64) -> f32 {
-    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    let mut z = *state;
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^= z >> 31;
-    (z >> 40) as f32 / (1u64 << 24) as f32
-}
-
 impl AmbientWind {
     pub fn new(params: WindParams) -> Self {
         Self::with_seed(params, 0)
@@ -113,10 +104,10 @@ impl AmbientWind {
                                                       // Equal share of the variance per mode: amplitude sqrt(2 / K) sigma gives std sigma.
             let amp = (2.0 / GUST_MODES as f32).sqrt();
             for m in &mut modes {
-                let period_s = 3.0 + 17.0 * splitmix(&mut s);
+                let period_s = 3.0 + 17.0 * unit_f32(&mut s);
                 m.omega_rad_s = std::f32::consts::TAU / period_s;
-                m.phase_rad = std::f32::consts::TAU * splitmix(&mut s);
-                let sign = if splitmix(&mut s) < 0.5 { -1.0 } else { 1.0 };
+                m.phase_rad = std::f32::consts::TAU * unit_f32(&mut s);
+                let sign = if unit_f32(&mut s) < 0.5 { -1.0 } else { 1.0 };
                 m.speed_amp = amp * g.intensity;
                 m.dir_amp_rad = sign * amp * g.direction_deg.to_radians();
             }

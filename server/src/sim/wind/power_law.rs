@@ -1,5 +1,5 @@
 //! `x^e` for four lanes at once, for the wind's power-law profile `(z / z_ref)^e` at the segments
-//! of a line ([`super::wind::WindAtTime::speeds_at_x4`]): `powf` costs about 65 instructions a
+//! of a line ([`super::ambient::WindAtTime::speeds_at_x4`]): `powf` costs about 65 instructions a
 //! call, this well under half of that per lane.
 //!
 //! ## Method

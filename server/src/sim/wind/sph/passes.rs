@@ -1,7 +1,7 @@
 //! The four passes of one SPH sub-step (thesis 5.1-5.3), in order:
 //! 1. `sort`: counting sort into grid cells, then the particle arrays are permuted into cell
 //!    order, so a stencil row of cells is a contiguous run of particles (cache locality, and the
-//!    8-lane candidate test of [`crate::sim::sph_pairs`]);
+//!    8-lane candidate test of [`super::pairs`]);
 //! 2. `search`: neighbour lists (wind and sensors) with the density (5.4 with the sensor volumes,
 //!    5.14) and p / rho^2 summed in the same pass over the candidates;
 //! 3. `forces`: pressure (5.5), viscosity (5.6) and the sensors' pressure and friction (5.15,
@@ -14,10 +14,10 @@
 use glam::Vec3;
 use rayon::prelude::*;
 
+use super::akinci::{crossing, Coupling, SensorSet};
+use super::grid::Stencil;
+use super::pairs::{neighbours, pair_forces, Packed, PairConsts, PairIsa};
 use super::{Chunk, SphWind, StepStats, CHUNK};
-use crate::sim::akinci::{crossing, Coupling, SensorSet};
-use crate::sim::grid::Stencil;
-use crate::sim::sph_pairs::{neighbours, pair_forces, Packed, PairConsts, PairIsa};
 
 impl SphWind {
     /// Counting sort into cells and permutation of the particle arrays into cell order.

@@ -1,5 +1,5 @@
 //! WCSPH wind (thesis 5.1; Mueller et al. 2003) that follows the kites, coupled to them through
-//! one layer of sensor particles ([`super::akinci`]).
+//! one layer of sensor particles ([`akinci`]).
 //!
 //! [`SphWind::step`] advances the wind by one world step:
 //! 1. `retire` particles outside the region around the kites, `emit` new layers upstream (7.2),
@@ -16,18 +16,23 @@
 //! The preset and its match to air's magnitude: [`params`]; the emitter, the region and the far
 //! wake (thesis 7.2): `emitter`; the four passes of a sub-step: `passes`; their two pair loops,
 //! 8-wide with AVX2 and FMA where the CPU has them (chosen at run time, [`SphWind::isa`]):
-//! [`super::sph_pairs`]. Where the time goes, `kitefest bench step` (SPH phase times) and
+//! [`pairs`]. Where the time goes, `kitefest bench step` (SPH phase times) and
 //! `kitefest bench sph-block`.
 
 use std::time::Instant;
 
 use glam::Vec3;
 
-use super::akinci::SensorSet;
-use super::grid::{NeighbourGrid, Stencil};
-use super::kernels::Kernels;
-use super::sph_pairs::{Coords, Packed, PairIsa, RangeCache};
-use super::wind::AmbientWind;
+use crate::sim::wind::ambient::AmbientWind;
+use akinci::SensorSet;
+use grid::{NeighbourGrid, Stencil};
+use kernels::Kernels;
+use pairs::{Coords, Packed, PairIsa, RangeCache};
+
+pub mod akinci;
+pub mod grid;
+pub mod kernels;
+pub mod pairs;
 
 mod emitter;
 mod params;
