@@ -1,6 +1,7 @@
 //! `kitefest sim --scene FILE --seconds S [--trace out.csv] [--json]`: runs a scene headless and
 //! prints a summary (simulated and wall time, real-time factor, ms per step, and per kite its
-//! height, line elevation and tension at the hand), or with `--json` the final state.
+//! height, line elevation and tension at the hand), or with `--json` the final state (its
+//! wall-clock figures in a `timing` member that `--no-timing` leaves out).
 
 use std::io::{IsTerminal, Write};
 use std::time::Instant;
@@ -26,6 +27,10 @@ pub struct SimArgs {
     /// With `--json` and SPH wind: include up to N wind particle positions (`wind.sample`).
     #[arg(long, default_value_t = 0)]
     pub wind_sample: usize,
+    /// With `--json`: leave out the `timing` member (wall-clock figures), so that the same
+    /// scene and seconds print the same bytes.
+    #[arg(long)]
+    pub no_timing: bool,
 }
 
 /// SPH wind over a run: particles (last step), sub-steps per step (mean, max).
@@ -65,73 +70,20 @@ pub fn run(a: SimArgs) -> anyhow::Result<()> {
     let scene = Scene::from_file(&a.scene)?;
     let mut world = World::from_scene(&scene);
     let steps = (a.seconds / world.dt() as f64).round() as u64;
-    let mut trace = match &a.trace {
-        Some(p) => {
-            let mut f = std::io::BufWriter::new(
-                std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?,
-            );
-            writeln!(f, "t_s,kite,x_m,y_m,z_m,qx,qy,qz,qw,vx_m_s,vy_m_s,vz_m_s,elevation_deg,tension_hand_n,tension_kite_n")?;
-            Some(f)
-        }
-        None => None,
+    let mut trace = open_trace(a.trace.as_deref())?;
+    let bar = progress_bar(steps, a.json);
+    let mut tally = RunTally {
+        step_ns: Vec::with_capacity(steps as usize),
+        ..RunTally::default()
     };
-    let bar = if std::io::stderr().is_terminal() && !a.json {
-        let b = indicatif::ProgressBar::new(steps);
-        b.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{bar:40} {pos}/{len} steps {elapsed} ({eta} left)",
-            )
-            .expect("template"),
-        );
-        Some(b)
-    } else {
-        None
-    };
-    let mut step_ns = Vec::with_capacity(steps as usize);
-    let mut resets = 0usize;
-    let mut tally = WindTally::default();
     let wall = Instant::now();
     for i in 0..steps {
         let t0 = Instant::now();
         world.step(&[]);
-        step_ns.push(t0.elapsed().as_nanos() as u64);
-        if let Some(st) = world.sph_stats() {
-            tally.steps += 1;
-            tally.substeps += st.substeps as u64;
-            tally.max_substeps = tally.max_substeps.max(st.substeps);
-            tally.crossings += st.crossings;
-            tally.pairs += st.neighbour_pairs + st.sensor_pairs;
-            tally.sph_s += st.total_s;
-        }
-        for e in world.drain_events() {
-            resets += 1;
-            if resets <= 5 && !a.json {
-                eprintln!("t = {:.2} s: {e:?}", world.time_s());
-            }
-        }
+        tally.step_ns.push(t0.elapsed().as_nanos() as u64);
+        tally.after_step(&mut world, a.json);
         if let Some(f) = trace.as_mut() {
-            let t = world.time_s();
-            for k in world.kite_views() {
-                let (p, q, v) = (k.position, k.orientation, k.velocity);
-                writeln!(
-                    f,
-                    "{t:.4},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-                    k.name,
-                    p.x,
-                    p.y,
-                    p.z,
-                    q.x,
-                    q.y,
-                    q.z,
-                    q.w,
-                    v.x,
-                    v.y,
-                    v.z,
-                    elevation_deg(k.hand, *k.line_points.last().unwrap_or(&p)),
-                    k.tension_hand_n,
-                    k.tension_kite_n
-                )?;
-            }
+            write_trace_rows(f, &world)?;
         }
         if let Some(b) = &bar {
             if i % 64 == 0 {
@@ -139,64 +91,177 @@ pub fn run(a: SimArgs) -> anyhow::Result<()> {
             }
         }
     }
-    let wall_s = wall.elapsed().as_secs_f64();
+    tally.wall_s = wall.elapsed().as_secs_f64();
     if let Some(b) = bar {
         b.finish_and_clear();
     }
     if let Some(mut f) = trace {
         f.flush()?;
     }
-    let sim_s = world.time_s();
-    let (median_ms, p99_ms) = percentiles_ms(&mut step_ns);
     if a.json {
-        let kites: Vec<_> = world
-            .kite_views()
-            .iter()
-            .map(|k| {
-                let (p, q, v) = (k.position, k.orientation, k.velocity);
-                json!({
-                    "id": k.id, "name": k.name,
-                    "position": [p.x, p.y, p.z],
-                    "orientation": [q.x, q.y, q.z, q.w],
-                    "velocity": [v.x, v.y, v.z],
-                    "height_m": p.y,
-                    "elevation_deg": elevation_deg(k.hand, *k.line_points.last().unwrap_or(&p)),
-                    "tension_hand_n": k.tension_hand_n,
-                    "tension_kite_n": k.tension_kite_n,
-                    "tails": k.tails.iter().map(|t| t.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>()).collect::<Vec<_>>(),
-                })
+        println!("{}", json_report(&scene, &world, &mut tally, &a));
+    } else {
+        print_summary(&scene, &world, &mut tally, steps);
+    }
+    Ok(())
+}
+
+/// What a run counts besides the world: step times, kite resets, the SPH wind.
+#[derive(Default)]
+struct RunTally {
+    step_ns: Vec<u64>,
+    wall_s: f64,
+    resets: usize,
+    wind: WindTally,
+}
+
+impl RunTally {
+    /// Adds the last step's SPH figures and takes the world's events (the first five printed,
+    /// unless the output is JSON).
+    fn after_step(&mut self, world: &mut World, quiet: bool) {
+        if let Some(st) = world.sph_stats() {
+            let w = &mut self.wind;
+            w.steps += 1;
+            w.substeps += st.substeps as u64;
+            w.max_substeps = w.max_substeps.max(st.substeps);
+            w.crossings += st.crossings;
+            w.pairs += st.neighbour_pairs + st.sensor_pairs;
+            w.sph_s += st.total_s;
+        }
+        for e in world.drain_events() {
+            self.resets += 1;
+            if self.resets <= 5 && !quiet {
+                eprintln!("t = {:.2} s: {e:?}", world.time_s());
+            }
+        }
+    }
+}
+
+/// The `--trace` file with its header, if one was asked for.
+fn open_trace(
+    path: Option<&std::path::Path>,
+) -> anyhow::Result<Option<std::io::BufWriter<std::fs::File>>> {
+    let Some(p) = path else {
+        return Ok(None);
+    };
+    let mut f = std::io::BufWriter::new(
+        std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?,
+    );
+    writeln!(f, "t_s,kite,x_m,y_m,z_m,qx,qy,qz,qw,vx_m_s,vy_m_s,vz_m_s,elevation_deg,tension_hand_n,tension_kite_n")?;
+    Ok(Some(f))
+}
+
+/// One trace row per kite at the world's time.
+fn write_trace_rows(f: &mut impl Write, world: &World) -> std::io::Result<()> {
+    let t = world.time_s();
+    for k in world.kite_views() {
+        let (p, q, v) = (k.position, k.orientation, k.velocity);
+        writeln!(
+            f,
+            "{t:.4},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            k.name,
+            p.x,
+            p.y,
+            p.z,
+            q.x,
+            q.y,
+            q.z,
+            q.w,
+            v.x,
+            v.y,
+            v.z,
+            elevation_deg(k.hand, *k.line_points.last().unwrap_or(&p)),
+            k.tension_hand_n,
+            k.tension_kite_n
+        )?;
+    }
+    Ok(())
+}
+
+/// A progress bar on a terminal (never with `--json`, never into a pipe).
+fn progress_bar(steps: u64, json: bool) -> Option<indicatif::ProgressBar> {
+    if !std::io::stderr().is_terminal() || json {
+        return None;
+    }
+    let b = indicatif::ProgressBar::new(steps);
+    b.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} steps {elapsed} ({eta} left)",
+        )
+        .expect("template"),
+    );
+    Some(b)
+}
+
+/// The final state as one JSON object. Everything but the `timing` member (wall-clock figures,
+/// left out by `--no-timing`) is a function of the scene and the simulated time alone, so the
+/// same run prints the same bytes.
+fn json_report(
+    scene: &Scene,
+    world: &World,
+    tally: &mut RunTally,
+    a: &SimArgs,
+) -> serde_json::Value {
+    let kites: Vec<_> = world
+        .kite_views()
+        .iter()
+        .map(|k| {
+            let (p, q, v) = (k.position, k.orientation, k.velocity);
+            json!({
+                "id": k.id, "name": k.name,
+                "position": [p.x, p.y, p.z],
+                "orientation": [q.x, q.y, q.z, q.w],
+                "velocity": [v.x, v.y, v.z],
+                "height_m": p.y,
+                "elevation_deg": elevation_deg(k.hand, *k.line_points.last().unwrap_or(&p)),
+                "tension_hand_n": k.tension_hand_n,
+                "tension_kite_n": k.tension_kite_n,
+                "tails": k.tails.iter().map(|t| t.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>()).collect::<Vec<_>>(),
             })
-            .collect();
-        let lines: Vec<_> = world
-            .line_views()
-            .iter()
-            .map(|l| {
-                json!({
-                    "name": l.name,
-                    "points": l.points.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>(),
-                    "length_m": l.length_m,
-                    "tension_hand_n": l.tension_hand_n,
-                    "tension_kite_n": l.tension_kite_n,
-                    "kites": l.kites,
-                })
+        })
+        .collect();
+    let lines: Vec<_> = world
+        .line_views()
+        .iter()
+        .map(|l| {
+            json!({
+                "name": l.name,
+                "points": l.points.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>(),
+                "length_m": l.length_m,
+                "tension_hand_n": l.tension_hand_n,
+                "tension_kite_n": l.tension_kite_n,
+                "kites": l.kites,
             })
-            .collect();
-        let out = json!({
-            "scene": scene.name,
-            "simulated_s": sim_s,
-            "wall_s": wall_s,
-            "real_time_factor": sim_s / wall_s,
+        })
+        .collect();
+    let mut out = json!({
+        "scene": scene.name,
+        "simulated_s": world.time_s(),
+        "kite_resets": tally.resets,
+        "up": "y",
+        "kites": kites,
+        "lines": lines,
+        "wind": wind_json(world, &tally.wind, a.wind_sample),
+    });
+    if !a.no_timing {
+        let (median_ms, p99_ms) = percentiles_ms(&mut tally.step_ns);
+        let w = &tally.wind;
+        out["timing"] = json!({
+            "wall_s": tally.wall_s,
+            "real_time_factor": world.time_s() / tally.wall_s,
             "ms_per_step_median": median_ms,
             "ms_per_step_p99": p99_ms,
-            "kite_resets": resets,
-            "up": "y",
-            "kites": kites,
-            "lines": lines,
-            "wind": wind_json(&world, &tally, a.wind_sample),
+            "sph_ms_per_step": 1e3 * w.sph_s / w.steps.max(1) as f64,
+            "sph_interactions_per_s": w.pairs as f64 / w.sph_s.max(1e-9),
         });
-        println!("{out}");
-        return Ok(());
     }
+    out
+}
+
+/// The text summary: times, the SPH wind, and a row per kite.
+fn print_summary(scene: &Scene, world: &World, tally: &mut RunTally, steps: u64) {
+    let (sim_s, wall_s) = (world.time_s(), tally.wall_s);
+    let (median_ms, p99_ms) = percentiles_ms(&mut tally.step_ns);
     println!(
         "scene {}: {:.2} s simulated in {:.3} s wall, {:.3} x real time",
         scene.name,
@@ -208,22 +273,23 @@ pub fn run(a: SimArgs) -> anyhow::Result<()> {
         "ms per step: median {median_ms:.4}, p99 {p99_ms:.4} ({steps} steps of {} s)",
         world.dt()
     );
-    if resets > 0 {
-        println!("kite resets (non-finite state contained): {resets}");
+    if tally.resets > 0 {
+        println!("kite resets (non-finite state contained): {}", tally.resets);
     }
     if let Some(st) = world.sph_stats() {
+        let w = &tally.wind;
         println!(
             "SPH wind: {} particles ({} in SPH), sub-steps per step mean {:.2}, max {}; sheet crossings {}",
             st.particles,
             st.active,
-            tally.substeps as f64 / tally.steps.max(1) as f64,
-            tally.max_substeps,
-            tally.crossings
+            w.substeps as f64 / w.steps.max(1) as f64,
+            w.max_substeps,
+            w.crossings
         );
         println!(
             "SPH wind: {:.2} ms per step, {:.1} M neighbour interactions per second",
-            1e3 * tally.sph_s / tally.steps.max(1) as f64,
-            tally.pairs as f64 / tally.sph_s.max(1e-9) / 1e6
+            1e3 * w.sph_s / w.steps.max(1) as f64,
+            w.pairs as f64 / w.sph_s.max(1e-9) / 1e6
         );
     }
     println!(
@@ -241,7 +307,6 @@ pub fn run(a: SimArgs) -> anyhow::Result<()> {
             aoa
         );
     }
-    Ok(())
 }
 
 /// The `wind` member of `--json`: SPH particle count, sub-steps, and up to `sample` positions.
@@ -268,8 +333,6 @@ fn wind_json(world: &World, tally: &WindTally, sample: usize) -> serde_json::Val
         "substeps_mean": tally.substeps as f64 / tally.steps.max(1) as f64,
         "substeps_max": tally.max_substeps,
         "crossings": tally.crossings,
-        "ms_per_step": 1e3 * tally.sph_s / tally.steps.max(1) as f64,
-        "interactions_per_s": tally.pairs as f64 / tally.sph_s.max(1e-9),
         "sample": picked,
     })
 }

@@ -13,7 +13,7 @@ use glam::{Mat3, Quat, Vec3};
 use serde::Serialize;
 
 use crate::sim::kite::tail::TailSpec;
-use crate::sim::kite::{AeroModel, BridleParams, Kite, KiteBuild, KiteShape};
+use crate::sim::kite::{AeroModel, BridleParams, Kite, KiteBuild, KiteMount, KiteShape};
 use crate::sim::wind::ambient::{AmbientWind, WindParams};
 use crate::sim::wind::sph::akinci::SensorSet;
 use crate::sim::wind::sph::{SphParams, SphWind};
@@ -86,7 +86,16 @@ pub fn plate_kite(spec: &PlateSpec) -> Kite {
         aero: AeroModel::Table,
     };
     let centre = Vec3::new(0.0, PLATE_HEIGHT_M, 0.0);
-    let mut k = Kite::new(0, "plate", "#888888", build, 0, 0, centre, -Vec3::X);
+    let mut k = Kite::new(
+        0,
+        "plate",
+        "#888888",
+        build,
+        KiteMount {
+            bridle_world: centre,
+            ..KiteMount::at_origin()
+        },
+    );
     k.state.orientation = plate_orientation(spec.alpha_deg);
     k.state.position = centre;
     k.state.velocity = Vec3::ZERO;

@@ -14,7 +14,7 @@ use glam::{DVec3, Vec3};
 use serde::Serialize;
 
 use super::quasi_static;
-use crate::sim::kite::{AeroModel, Kite};
+use crate::sim::kite::{AeroModel, Kite, KiteMount};
 use crate::sim::line::LineMethod;
 use crate::sim::{Scene, World, AIR_DENSITY_KG_M3, GRAVITY_M_S2};
 
@@ -92,7 +92,7 @@ pub fn run_flight(scene: &Scene, spec: FlightSpec) -> FlightResult {
     }
     let segments = (scene.lines[li].length_m / scene.lines[li].segment_length_m).round() as usize;
     let kspec = &scene.kites[0];
-    let body = Kite::new(0, "w", "#000", kspec.build(), 0, 0, Vec3::ZERO, -Vec3::X);
+    let body = Kite::new(0, "w", "#000", kspec.build(), KiteMount::at_origin());
     let t = kspec.tails;
     let tail_mass = t.count as f64
         * t.segments as f64

@@ -12,7 +12,7 @@ use super::limits::{SENSORS_PER_SIDE_MAX, SENSORS_PER_SIDE_MIN};
 use super::line::{
     CsmParams, KiteEnd, LineEnd, LineMethod, LineParams, MassSpringParams, XpbdParams,
 };
-use super::wind::ambient::WindParams;
+use super::wind::ambient::{WindParams, WindProfile};
 
 /// A refused scene: which field, and what is wrong with it.
 #[derive(Debug, thiserror::Error)]
@@ -249,190 +249,203 @@ impl Scene {
 
     /// Range checks; the first problem found is returned, naming its field.
     pub fn validate(&self, name: &str) -> Result<(), SceneError> {
-        let bad = |field: String, problem: String| SceneError::Invalid {
-            name: name.into(),
-            field,
-            problem,
-        };
-        let positive = |field: String, v: f32| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(bad(field, format!("must be positive, got {v}")))
-            }
-        };
-        let range = |field: String, v: f32, lo: f32, hi: f32| {
-            if v.is_finite() && v >= lo && v <= hi {
-                Ok(())
-            } else {
-                Err(bad(field, format!("must be in [{lo}, {hi}], got {v}")))
-            }
-        };
+        let c = Check { scene: name };
         if !(self.dt_s > 0.0 && self.dt_s <= 0.05) {
-            return Err(bad(
+            return Err(c.bad(
                 "dt_s".into(),
                 format!("must be in (0, 0.05] seconds, got {}", self.dt_s),
             ));
         }
-        range("wind.speed_m_s".into(), self.wind.speed_m_s, 0.0, 40.0)?;
-        positive(
+        self.validate_wind(&c)?;
+        for (i, l) in self.lines.iter().enumerate() {
+            self.validate_line(&c, i, l)?;
+        }
+        for (i, k) in self.kites.iter().enumerate() {
+            self.validate_kite(&c, i, k)?;
+        }
+        Ok(())
+    }
+
+    fn validate_wind(&self, c: &Check) -> Result<(), SceneError> {
+        c.range("wind.speed_m_s".into(), self.wind.speed_m_s, 0.0, 40.0)?;
+        c.positive(
             "wind.reference_height_m".into(),
             self.wind.reference_height_m,
         )?;
         match self.wind.profile {
-            super::wind::ambient::WindProfile::Uniform => {}
-            super::wind::ambient::WindProfile::Power { exponent } => {
-                range("wind.profile.exponent".into(), exponent, 0.0, 0.6)?
+            WindProfile::Uniform => {}
+            WindProfile::Power { exponent } => {
+                c.range("wind.profile.exponent".into(), exponent, 0.0, 0.6)?
             }
-            super::wind::ambient::WindProfile::Log { roughness_m } => {
-                range("wind.profile.roughness_m".into(), roughness_m, 1e-4, 2.0)?
+            WindProfile::Log { roughness_m } => {
+                c.range("wind.profile.roughness_m".into(), roughness_m, 1e-4, 2.0)?
             }
         }
         if let Some(g) = self.wind.gusts {
-            range("wind.gusts.intensity".into(), g.intensity, 0.0, 0.5)?;
-            range(
+            c.range("wind.gusts.intensity".into(), g.intensity, 0.0, 0.5)?;
+            c.range(
                 "wind.gusts.direction_deg".into(),
                 g.direction_deg,
                 0.0,
                 45.0,
             )?;
         }
-        for (i, l) in self.lines.iter().enumerate() {
-            let f = |s: &str| format!("lines[{i}].{s}");
-            if self.lines[..i].iter().any(|o| o.name == l.name) {
-                return Err(bad(f("name"), format!("a second line named `{}`", l.name)));
-            }
-            positive(f("length_m"), l.length_m)?;
-            positive(f("segment_length_m"), l.segment_length_m)?;
-            if l.length_m / l.segment_length_m > 10_000.0 {
-                return Err(bad(
-                    f("segment_length_m"),
-                    "more than 10000 segments".into(),
-                ));
-            }
-            if l.length_m / l.segment_length_m < 1.5 {
-                return Err(bad(
-                    f("segment_length_m"),
-                    "a line needs at least 2 segments".into(),
-                ));
-            }
-            positive(f("mass_per_length_kg_m"), l.mass_per_length_kg_m)?;
-            range(f("diameter_m"), l.diameter_m, 0.0, 0.05)?;
-            range(f("drag_coefficient"), l.drag_coefficient, 0.0, 3.0)?;
-            if !l.hand.iter().chain(&l.toward).all(|x| x.is_finite()) {
-                return Err(bad(f("hand"), "not finite".into()));
-            }
-            if l.hand == l.toward {
-                return Err(bad(f("toward"), "must differ from `hand`".into()));
-            }
-            if let KiteEnd::Spring { k_n_per_m } = l.kite_end {
-                positive(f("kite_end.k_n_per_m"), k_n_per_m)?;
-            }
-            range(f("csm.alpha"), l.csm.alpha, 0.0, 1.0)?;
-            range(f("csm.beta"), l.csm.beta, 0.0, 1.0)?;
-            if l.xpbd.iterations == 0 || l.xpbd.iterations > 1000 {
-                return Err(bad(
-                    f("xpbd.iterations"),
-                    format!("must be in 1..=1000, got {}", l.xpbd.iterations),
-                ));
-            }
+        Ok(())
+    }
+
+    fn validate_line(&self, c: &Check, i: usize, l: &LineSpec) -> Result<(), SceneError> {
+        let f = |s: &str| format!("lines[{i}].{s}");
+        if self.lines[..i].iter().any(|o| o.name == l.name) {
+            return Err(c.bad(f("name"), format!("a second line named `{}`", l.name)));
         }
-        for (i, k) in self.kites.iter().enumerate() {
-            let f = |s: &str| format!("kites[{i}].{s}");
-            if self.kites[..i].iter().any(|o| o.name == k.name) {
-                return Err(bad(f("name"), format!("a second kite named `{}`", k.name)));
-            }
-            let Some(line) = self.lines.iter().find(|l| l.name == k.line) else {
-                return Err(bad(f("line"), format!("no line named `{}`", k.line)));
-            };
-            if let Some(node) = k.line_node {
-                let nodes = (line.length_m / line.segment_length_m).round().max(1.0) as usize + 1;
-                if node < 2 || node >= nodes {
-                    return Err(bad(
-                        f("line_node"),
-                        format!(
-                            "must be in 2..{nodes} (the nodes of line `{}`), got {node}",
-                            k.line
-                        ),
-                    ));
-                }
-            }
-            if self.kites[..i]
-                .iter()
-                .any(|o| o.line == k.line && o.line_node == k.line_node)
-            {
-                return Err(bad(
+        c.positive(f("length_m"), l.length_m)?;
+        c.positive(f("segment_length_m"), l.segment_length_m)?;
+        if l.length_m / l.segment_length_m > 10_000.0 {
+            return Err(c.bad(f("segment_length_m"), "more than 10000 segments".into()));
+        }
+        if l.length_m / l.segment_length_m < 1.5 {
+            return Err(c.bad(
+                f("segment_length_m"),
+                "a line needs at least 2 segments".into(),
+            ));
+        }
+        c.positive(f("mass_per_length_kg_m"), l.mass_per_length_kg_m)?;
+        c.range(f("diameter_m"), l.diameter_m, 0.0, 0.05)?;
+        c.range(f("drag_coefficient"), l.drag_coefficient, 0.0, 3.0)?;
+        if !l.hand.iter().chain(&l.toward).all(|x| x.is_finite()) {
+            return Err(c.bad(f("hand"), "not finite".into()));
+        }
+        if l.hand == l.toward {
+            return Err(c.bad(f("toward"), "must differ from `hand`".into()));
+        }
+        if let KiteEnd::Spring { k_n_per_m } = l.kite_end {
+            c.positive(f("kite_end.k_n_per_m"), k_n_per_m)?;
+        }
+        c.range(f("csm.alpha"), l.csm.alpha, 0.0, 1.0)?;
+        c.range(f("csm.beta"), l.csm.beta, 0.0, 1.0)?;
+        c.count(f("xpbd.iterations"), l.xpbd.iterations, 1, 1000)
+    }
+
+    fn validate_kite(&self, c: &Check, i: usize, k: &KiteSpec) -> Result<(), SceneError> {
+        let f = |s: &str| format!("kites[{i}].{s}");
+        if self.kites[..i].iter().any(|o| o.name == k.name) {
+            return Err(c.bad(f("name"), format!("a second kite named `{}`", k.name)));
+        }
+        let Some(line) = self.lines.iter().find(|l| l.name == k.line) else {
+            return Err(c.bad(f("line"), format!("no line named `{}`", k.line)));
+        };
+        if let Some(node) = k.line_node {
+            let nodes = (line.length_m / line.segment_length_m).round().max(1.0) as usize + 1;
+            if node < 2 || node >= nodes {
+                return Err(c.bad(
                     f("line_node"),
                     format!(
-                        "another kite already sits on that node of line `{}`",
+                        "must be in 2..{nodes} (the nodes of line `{}`), got {node}",
                         k.line
                     ),
                 ));
             }
-            range(f("width_m"), k.width_m, 0.05, 20.0)?;
-            range(f("height_m"), k.height_m, 0.05, 20.0)?;
-            positive(f("areal_density_kg_m2"), k.areal_density_kg_m2)?;
-            range(
-                f("spar_mass_per_length_kg_m"),
-                k.spar_mass_per_length_kg_m,
-                0.0,
-                1.0,
-            )?;
-            if !(SENSORS_PER_SIDE_MIN..=SENSORS_PER_SIDE_MAX).contains(&k.sensors_per_side) {
-                return Err(bad(
-                    f("sensors_per_side"),
-                    format!(
-                        "must be in {SENSORS_PER_SIDE_MIN}..={SENSORS_PER_SIDE_MAX}, got {}",
-                        k.sensors_per_side
-                    ),
-                ));
-            }
-            range(
-                f("bridle.chord_fraction"),
-                k.bridle.chord_fraction,
-                0.0,
-                1.0,
-            )?;
-            range(
-                f("bridle.standoff_m"),
-                k.bridle.standoff_m,
-                0.0,
-                5.0 * k.height_m,
-            )?;
-            if k.tails.count > 8 {
-                return Err(bad(
-                    f("tails.count"),
-                    format!("at most 8, got {}", k.tails.count),
-                ));
-            }
-            if k.tails.count > 0 {
-                if !(1..=200).contains(&k.tails.segments) {
-                    return Err(bad(
-                        f("tails.segments"),
-                        format!("must be in 1..=200, got {}", k.tails.segments),
-                    ));
-                }
-                positive(f("tails.segment_length_m"), k.tails.segment_length_m)?;
-                positive(
-                    f("tails.mass_per_length_kg_m"),
-                    k.tails.mass_per_length_kg_m,
-                )?;
-                positive(f("tails.k_n_per_m"), k.tails.k_n_per_m)?;
-                range(
-                    f("tails.damping_n_s_per_m"),
-                    k.tails.damping_n_s_per_m,
-                    0.0,
-                    100.0,
-                )?;
-                range(f("tails.width_m"), k.tails.width_m, 0.0, 1.0)?;
-                range(
-                    f("tails.drag_coefficient"),
-                    k.tails.drag_coefficient,
-                    0.0,
-                    3.0,
-                )?;
-            }
         }
-        Ok(())
+        if self.kites[..i]
+            .iter()
+            .any(|o| o.line == k.line && o.line_node == k.line_node)
+        {
+            return Err(c.bad(
+                f("line_node"),
+                format!(
+                    "another kite already sits on that node of line `{}`",
+                    k.line
+                ),
+            ));
+        }
+        c.range(f("width_m"), k.width_m, 0.05, 20.0)?;
+        c.range(f("height_m"), k.height_m, 0.05, 20.0)?;
+        c.positive(f("areal_density_kg_m2"), k.areal_density_kg_m2)?;
+        c.range(
+            f("spar_mass_per_length_kg_m"),
+            k.spar_mass_per_length_kg_m,
+            0.0,
+            1.0,
+        )?;
+        c.count(
+            f("sensors_per_side"),
+            k.sensors_per_side,
+            SENSORS_PER_SIDE_MIN,
+            SENSORS_PER_SIDE_MAX,
+        )?;
+        c.range(
+            f("bridle.chord_fraction"),
+            k.bridle.chord_fraction,
+            0.0,
+            1.0,
+        )?;
+        c.range(
+            f("bridle.standoff_m"),
+            k.bridle.standoff_m,
+            0.0,
+            5.0 * k.height_m,
+        )?;
+        if k.tails.count > 8 {
+            return Err(c.bad(
+                f("tails.count"),
+                format!("at most 8, got {}", k.tails.count),
+            ));
+        }
+        if k.tails.count == 0 {
+            return Ok(());
+        }
+        let t = &k.tails;
+        c.count(f("tails.segments"), t.segments, 1, 200)?;
+        c.positive(f("tails.segment_length_m"), t.segment_length_m)?;
+        c.positive(f("tails.mass_per_length_kg_m"), t.mass_per_length_kg_m)?;
+        c.positive(f("tails.k_n_per_m"), t.k_n_per_m)?;
+        c.range(
+            f("tails.damping_n_s_per_m"),
+            t.damping_n_s_per_m,
+            0.0,
+            100.0,
+        )?;
+        c.range(f("tails.width_m"), t.width_m, 0.0, 1.0)?;
+        c.range(f("tails.drag_coefficient"), t.drag_coefficient, 0.0, 3.0)
+    }
+}
+
+/// The checks of [`Scene::validate`]: each error names the scene, the field and the problem.
+struct Check<'a> {
+    scene: &'a str,
+}
+
+impl Check<'_> {
+    fn bad(&self, field: String, problem: String) -> SceneError {
+        SceneError::Invalid {
+            name: self.scene.into(),
+            field,
+            problem,
+        }
+    }
+
+    fn positive(&self, field: String, v: f32) -> Result<(), SceneError> {
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            Err(self.bad(field, format!("must be positive, got {v}")))
+        }
+    }
+
+    fn range(&self, field: String, v: f32, lo: f32, hi: f32) -> Result<(), SceneError> {
+        if v.is_finite() && v >= lo && v <= hi {
+            Ok(())
+        } else {
+            Err(self.bad(field, format!("must be in [{lo}, {hi}], got {v}")))
+        }
+    }
+
+    /// A whole number in `lo..=hi`.
+    fn count(&self, field: String, v: usize, lo: usize, hi: usize) -> Result<(), SceneError> {
+        if (lo..=hi).contains(&v) {
+            Ok(())
+        } else {
+            Err(self.bad(field, format!("must be in {lo}..={hi}, got {v}")))
+        }
     }
 }

@@ -19,7 +19,7 @@ use std::time::Instant;
 use glam::{Quat, Vec3};
 use rayon::prelude::*;
 
-use super::kite::{AeroModel, Kite};
+use super::kite::{AeroModel, Kite, KiteMount};
 use super::limits::{HAND_SPEED_MAX_M_S, REEL_RATE_MAX_M_S, TUG_DISTANCE_M, TUG_DURATION_S};
 use super::line::{BodyLink, Line, LineEnd, LineEnv, LineMethod, LineParams};
 use super::quarantine;
@@ -248,10 +248,12 @@ impl World {
             &spec.name,
             &spec.color,
             spec.build(),
-            line,
-            node,
-            at,
-            toward_hand,
+            KiteMount {
+                line,
+                node,
+                bridle_world: at,
+                toward_hand,
+            },
         );
         // the kite takes the place of the line's own end treatment
         if node == slot.line.positions.len() - 1 {

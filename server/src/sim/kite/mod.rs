@@ -225,222 +225,226 @@ fn thin_aerofoil_primitive(s: f32) -> f32 {
     (s * (1.0 - s)).sqrt() + s.sqrt().asin()
 }
 
-/// Adds a face of `n x n` sensors spanning `span_b` (full length vector) and `chord_b` (full
-/// length vector, leading to trailing edge) around `centre_b`.
-#[allow(clippy::too_many_arguments)]
-fn add_face(
-    kite_faces: &mut Vec<Face>,
-    pos: &mut Vec<Vec3>,
-    area: &mut Vec<f32>,
-    centre_b: Vec3,
-    span_b: Vec3,
-    chord_b: Vec3,
-    n: usize,
-) {
-    let first = pos.len();
-    let panel_area = span_b.length() * chord_b.length() / (n * n) as f32;
-    let w_row: Vec<f32> = (0..n)
-        .map(|j| {
-            let (a, b) = (j as f32 / n as f32, (j + 1) as f32 / n as f32);
-            n as f32 * (thin_aerofoil_primitive(b) - thin_aerofoil_primitive(a))
-                / std::f32::consts::FRAC_PI_2
-        })
-        .collect();
-    let thin_cp = (0..n)
-        .map(|j| w_row[j] * (j as f32 + 0.5) / n as f32)
-        .sum::<f32>()
-        / n as f32;
-    for j in 0..n {
-        let s = (j as f32 + 0.5) / n as f32; // from the leading edge
-        for i in 0..n {
-            let u = (i as f32 + 0.5) / n as f32 - 0.5;
-            pos.push(centre_b + span_b * u + chord_b * (s - 0.5));
-            area.push(panel_area);
+/// Where a new kite sits: its line and node, its bridle point in the world and the direction its
+/// sail faces (towards the hand).
+#[derive(Debug, Clone, Copy)]
+pub struct KiteMount {
+    /// Index of the kite's line in the world and of the line node that carries it.
+    pub line: usize,
+    pub node: usize,
+    /// Where the bridle point starts, m.
+    pub bridle_world: Vec3,
+    /// The sail's normal at launch, towards the hand.
+    pub toward_hand: Vec3,
+}
+
+impl KiteMount {
+    /// Node 0 of line 0, the bridle point at the origin, the sail facing -x (into a wind
+    /// along +x): for a kite measured on its own, off any world.
+    pub fn at_origin() -> KiteMount {
+        KiteMount {
+            line: 0,
+            node: 0,
+            bridle_world: Vec3::ZERO,
+            toward_hand: -Vec3::X,
         }
     }
-    let (h, c) = (span_b * 0.5, chord_b * 0.5);
-    let ar = span_b.length() / chord_b.length();
-    kite_faces.push(Face {
-        normal_b: span_b.cross(-chord_b).normalize(),
-        chord_b: chord_b.normalize(),
-        span_b: span_b.normalize(),
-        n,
-        thin_w: w_row,
-        centre_b,
-        first,
-        count: n * n,
-        table: AeroTable::for_aspect_ratio(ar),
-        thin_cp,
-        damping_lin_b: Mat3::ZERO,
-        damping_ang_b: Mat3::ZERO,
-        lanes: Default::default(),
-        outline_b: [
-            centre_b - h - c,
-            centre_b + h - c,
-            centre_b + h + c,
-            centre_b - h + c,
-        ],
-    });
 }
 
-/// Orientation of a kite whose sail faces `toward_hand` (its normal) with its leading edge up.
-pub fn launch_orientation(toward_hand: Vec3) -> Quat {
-    let z = toward_hand.try_normalize().unwrap_or(-Vec3::X);
-    let y = (Vec3::Y - z * z.dot(Vec3::Y))
-        .try_normalize()
-        .unwrap_or(Vec3::X);
-    let x = y.cross(z);
-    Quat::from_mat3(&Mat3::from_cols(x, y, z)).normalize()
+/// A kite's shape in its build frame, before it is centred on its centre of gravity: sensor
+/// faces, the spars' point masses, the bridle point and the tails' attachments.
+struct Geometry {
+    faces: Vec<Face>,
+    /// Sensor positions and panel areas, face after face.
+    pos: Vec<Vec3>,
+    area: Vec<f32>,
+    /// Point masses along the spars: (position, mass).
+    frame: Vec<(Vec3, f32)>,
+    bridle: Vec3,
+    tails: Vec<Vec3>,
 }
 
-impl Kite {
-    /// A kite at rest whose bridle point sits at `bridle_world`, facing `toward_hand`.
-    #[allow(clippy::too_many_arguments)]
-    pub fn new(
-        id: u32,
-        name: &str,
-        color: &str,
-        build: KiteBuild,
-        line: usize,
-        node: usize,
-        bridle_world: Vec3,
-        toward_hand: Vec3,
-    ) -> Kite {
-        assert!(
-            (SENSORS_PER_SIDE_MIN..=SENSORS_PER_SIDE_MAX).contains(&build.sensors_per_side),
-            "a kite needs {SENSORS_PER_SIDE_MIN} x {SENSORS_PER_SIDE_MIN} to {SENSORS_PER_SIDE_MAX} x {SENSORS_PER_SIDE_MAX} sensors per face"
-        );
-        let (w, h, n) = (build.width_m, build.height_m, build.sensors_per_side);
-        let (mut faces, mut pos, mut area) = (Vec::new(), Vec::new(), Vec::new());
-        // frame: point masses along the spars, (position, mass)
-        let mut frame: Vec<(Vec3, f32)> = Vec::new();
-        let spar = |frame: &mut Vec<(Vec3, f32)>, a: Vec3, b: Vec3| {
-            let m = build.spar_mass_per_length_kg_m * (b - a).length() / n as f32;
-            for k in 0..n {
-                frame.push((a + (b - a) * ((k as f32 + 0.5) / n as f32), m));
-            }
+impl Geometry {
+    fn of(build: &KiteBuild) -> Geometry {
+        let mut g = Geometry {
+            faces: Vec::new(),
+            pos: Vec::new(),
+            area: Vec::new(),
+            frame: Vec::new(),
+            bridle: Vec3::ZERO,
+            tails: Vec::new(),
         };
-        let chord = Vec3::new(0.0, -h, 0.0); // leading (top) to trailing edge
-        let (bridle_geo, tail_geo): (Vec3, Vec<Vec3>);
         match build.shape {
-            KiteShape::Rectangle => {
-                add_face(
-                    &mut faces,
-                    &mut pos,
-                    &mut area,
-                    Vec3::ZERO,
-                    Vec3::new(w, 0.0, 0.0),
-                    chord,
-                    n,
-                );
-                spar(
-                    &mut frame,
-                    Vec3::new(0.0, -h / 2.0, 0.0),
-                    Vec3::new(0.0, h / 2.0, 0.0),
-                );
-                spar(
-                    &mut frame,
-                    Vec3::new(-w / 2.0, 0.0, 0.0),
-                    Vec3::new(w / 2.0, 0.0, 0.0),
-                );
-                bridle_geo = Vec3::new(
-                    0.0,
-                    h / 2.0 - build.bridle.chord_fraction * h,
-                    build.bridle.standoff_m,
-                );
-                tail_geo = match build.tails.count {
-                    0 => vec![],
-                    1 => vec![Vec3::new(0.0, -h / 2.0, 0.0)],
-                    c => (0..c)
-                        .map(|i| Vec3::new(-w / 2.0 + w * i as f32 / (c - 1) as f32, -h / 2.0, 0.0))
-                        .collect(),
+            KiteShape::Rectangle => g.rectangle(build),
+            KiteShape::Box => g.box_kite(build),
+        }
+        g
+    }
+
+    /// The thesis' flat rectangle: one face, a vertical and a horizontal spar, tails spread
+    /// along the trailing edge.
+    fn rectangle(&mut self, build: &KiteBuild) {
+        let (w, h, n) = (build.width_m, build.height_m, build.sensors_per_side);
+        let chord = Vec3::new(0.0, -h, 0.0); // leading (top) to trailing edge
+        self.add_face(Vec3::ZERO, Vec3::new(w, 0.0, 0.0), chord, n);
+        self.spar(
+            build,
+            Vec3::new(0.0, -h / 2.0, 0.0),
+            Vec3::new(0.0, h / 2.0, 0.0),
+        );
+        self.spar(
+            build,
+            Vec3::new(-w / 2.0, 0.0, 0.0),
+            Vec3::new(w / 2.0, 0.0, 0.0),
+        );
+        self.bridle = Vec3::new(
+            0.0,
+            h / 2.0 - build.bridle.chord_fraction * h,
+            build.bridle.standoff_m,
+        );
+        self.tails = match build.tails.count {
+            0 => vec![],
+            1 => vec![Vec3::new(0.0, -h / 2.0, 0.0)],
+            c => (0..c)
+                .map(|i| Vec3::new(-w / 2.0 + w * i as f32 / (c - 1) as f32, -h / 2.0, 0.0))
+                .collect(),
+        };
+    }
+
+    /// The thesis' box kite (Fig. 7.8): two lifting faces and two fins around four spars.
+    fn box_kite(&mut self, build: &KiteBuild) {
+        let (w, h, n) = (build.width_m, build.height_m, build.sensors_per_side);
+        let chord = Vec3::new(0.0, -h, 0.0);
+        let a = w / 2.0;
+        // lifting faces (normal z), then fins (normal x); the span vectors are chosen so each
+        // face's normal points outwards
+        self.add_face(Vec3::new(0.0, 0.0, a), Vec3::new(w, 0.0, 0.0), chord, n);
+        self.add_face(Vec3::new(0.0, 0.0, -a), Vec3::new(-w, 0.0, 0.0), chord, n);
+        self.add_face(Vec3::new(a, 0.0, 0.0), Vec3::new(0.0, 0.0, -w), chord, n);
+        self.add_face(Vec3::new(-a, 0.0, 0.0), Vec3::new(0.0, 0.0, w), chord, n);
+        for (x, z) in [(-a, -a), (a, -a), (a, a), (-a, a)] {
+            self.spar(build, Vec3::new(x, -h / 2.0, z), Vec3::new(x, h / 2.0, z));
+        }
+        self.bridle = Vec3::new(
+            0.0,
+            h / 2.0 - build.bridle.chord_fraction * h,
+            a + build.bridle.standoff_m,
+        );
+        let count = build.tails.count;
+        self.tails = (0..count)
+            .map(|i| {
+                let x = if count == 1 {
+                    0.0
+                } else {
+                    -a + w * i as f32 / (count - 1) as f32
                 };
-            }
-            KiteShape::Box => {
-                let a = w / 2.0;
-                // lifting faces (normal z), then fins (normal x); the span vectors are chosen so
-                // each face's normal points outwards
-                add_face(
-                    &mut faces,
-                    &mut pos,
-                    &mut area,
-                    Vec3::new(0.0, 0.0, a),
-                    Vec3::new(w, 0.0, 0.0),
-                    chord,
-                    n,
-                );
-                add_face(
-                    &mut faces,
-                    &mut pos,
-                    &mut area,
-                    Vec3::new(0.0, 0.0, -a),
-                    Vec3::new(-w, 0.0, 0.0),
-                    chord,
-                    n,
-                );
-                add_face(
-                    &mut faces,
-                    &mut pos,
-                    &mut area,
-                    Vec3::new(a, 0.0, 0.0),
-                    Vec3::new(0.0, 0.0, -w),
-                    chord,
-                    n,
-                );
-                add_face(
-                    &mut faces,
-                    &mut pos,
-                    &mut area,
-                    Vec3::new(-a, 0.0, 0.0),
-                    Vec3::new(0.0, 0.0, w),
-                    chord,
-                    n,
-                );
-                for (x, z) in [(-a, -a), (a, -a), (a, a), (-a, a)] {
-                    spar(
-                        &mut frame,
-                        Vec3::new(x, -h / 2.0, z),
-                        Vec3::new(x, h / 2.0, z),
-                    );
-                }
-                bridle_geo = Vec3::new(
-                    0.0,
-                    h / 2.0 - build.bridle.chord_fraction * h,
-                    a + build.bridle.standoff_m,
-                );
-                tail_geo = (0..build.tails.count)
-                    .map(|i| {
-                        Vec3::new(
-                            if build.tails.count == 1 {
-                                0.0
-                            } else {
-                                -a + w * i as f32 / (build.tails.count - 1) as f32
-                            },
-                            -h / 2.0,
-                            a,
-                        )
-                    })
-                    .collect();
+                Vec3::new(x, -h / 2.0, a)
+            })
+            .collect();
+    }
+
+    /// A spar from `a` to `b` as point masses, one per sensor row.
+    fn spar(&mut self, build: &KiteBuild, a: Vec3, b: Vec3) {
+        let n = build.sensors_per_side;
+        let m = build.spar_mass_per_length_kg_m * (b - a).length() / n as f32;
+        for k in 0..n {
+            self.frame
+                .push((a + (b - a) * ((k as f32 + 0.5) / n as f32), m));
+        }
+    }
+
+    /// Adds a face of `n x n` sensors spanning `span_b` (full length vector) and `chord_b` (full
+    /// length vector, leading to trailing edge) around `centre_b`.
+    fn add_face(&mut self, centre_b: Vec3, span_b: Vec3, chord_b: Vec3, n: usize) {
+        let first = self.pos.len();
+        let panel_area = span_b.length() * chord_b.length() / (n * n) as f32;
+        let w_row: Vec<f32> = (0..n)
+            .map(|j| {
+                let (a, b) = (j as f32 / n as f32, (j + 1) as f32 / n as f32);
+                n as f32 * (thin_aerofoil_primitive(b) - thin_aerofoil_primitive(a))
+                    / std::f32::consts::FRAC_PI_2
+            })
+            .collect();
+        let thin_cp = (0..n)
+            .map(|j| w_row[j] * (j as f32 + 0.5) / n as f32)
+            .sum::<f32>()
+            / n as f32;
+        for j in 0..n {
+            let s = (j as f32 + 0.5) / n as f32; // from the leading edge
+            for i in 0..n {
+                let u = (i as f32 + 0.5) / n as f32 - 0.5;
+                self.pos.push(centre_b + span_b * u + chord_b * (s - 0.5));
+                self.area.push(panel_area);
             }
         }
-        let sensor_mass: Vec<f32> = area.iter().map(|a| a * build.areal_density_kg_m2).collect();
+        let (h, c) = (span_b * 0.5, chord_b * 0.5);
+        let ar = span_b.length() / chord_b.length();
+        self.faces.push(Face {
+            normal_b: span_b.cross(-chord_b).normalize(),
+            chord_b: chord_b.normalize(),
+            span_b: span_b.normalize(),
+            n,
+            thin_w: w_row,
+            centre_b,
+            first,
+            count: n * n,
+            table: AeroTable::for_aspect_ratio(ar),
+            thin_cp,
+            damping_lin_b: Mat3::ZERO,
+            damping_ang_b: Mat3::ZERO,
+            lanes: Default::default(),
+            outline_b: [
+                centre_b - h - c,
+                centre_b + h - c,
+                centre_b + h + c,
+                centre_b - h + c,
+            ],
+        });
+    }
+
+    /// Mass, centre of gravity and inertia of the sensors (`sensor_mass`) and the spars; moves
+    /// every point of the geometry so that the centre of gravity is the origin. Returns
+    /// (mass kg, centre of gravity in the build frame, inertia about it).
+    fn centre_on_cg(&mut self, sensor_mass: &[f32]) -> (f32, Vec3, Mat3) {
+        let (pos, frame) = (&mut self.pos, &self.frame);
         let mass_kg: f32 = sensor_mass.iter().sum::<f32>() + frame.iter().map(|f| f.1).sum::<f32>();
         assert!(mass_kg > 0.0, "a kite needs mass");
         let cg = (pos
             .iter()
-            .zip(&sensor_mass)
+            .zip(sensor_mass)
             .map(|(p, m)| *p * *m)
             .sum::<Vec3>()
             + frame.iter().map(|(p, m)| *p * *m).sum::<Vec3>())
             / mass_kg;
-        for p in &mut pos {
+        for p in pos.iter_mut() {
             *p -= cg;
         }
-        for f in &mut faces {
+        for f in &mut self.faces {
             f.centre_b -= cg;
             for o in &mut f.outline_b {
                 *o -= cg;
             }
+        }
+        let mut inertia_b = Mat3::ZERO;
+        let mut add_inertia = |r: Vec3, m: f32| {
+            inertia_b += (Mat3::IDENTITY * r.length_squared()
+                - Mat3::from_cols(r * r.x, r * r.y, r * r.z))
+                * m;
+        };
+        for (p, m) in pos.iter().zip(sensor_mass) {
+            add_inertia(*p, *m);
+        }
+        for (p, m) in frame {
+            add_inertia(*p - cg, *m);
+        }
+        (mass_kg, cg, inertia_b)
+    }
+
+    /// Each face's aerodynamic damping matrices and its sensors as padded SIMD lanes (x, y, z,
+    /// area), from the centred sensor positions.
+    fn finish_faces(&mut self) {
+        let (pos, area) = (&self.pos, &self.area);
+        for f in &mut self.faces {
             let nn = f.normal_b;
             f.damping_lin_b = Mat3::from_cols(nn * nn.x, nn * nn.y, nn * nn.z)
                 * area[f.first..f.first + f.count].iter().sum::<f32>();
@@ -463,22 +467,48 @@ impl Kite {
                     .collect()
             });
         }
-        let mut inertia_b = Mat3::ZERO;
-        let mut add_inertia = |r: Vec3, m: f32| {
-            inertia_b += (Mat3::IDENTITY * r.length_squared()
-                - Mat3::from_cols(r * r.x, r * r.y, r * r.z))
-                * m;
-        };
-        for (p, m) in pos.iter().zip(&sensor_mass) {
-            add_inertia(*p, *m);
-        }
-        for (p, m) in &frame {
-            add_inertia(*p - cg, *m);
-        }
+    }
+}
+
+/// Orientation of a kite whose sail faces `toward_hand` (its normal) with its leading edge up.
+pub fn launch_orientation(toward_hand: Vec3) -> Quat {
+    let z = toward_hand.try_normalize().unwrap_or(-Vec3::X);
+    let y = (Vec3::Y - z * z.dot(Vec3::Y))
+        .try_normalize()
+        .unwrap_or(Vec3::X);
+    let x = y.cross(z);
+    Quat::from_mat3(&Mat3::from_cols(x, y, z)).normalize()
+}
+
+impl Kite {
+    /// A kite at rest whose bridle point sits at `mount.bridle_world`, facing
+    /// `mount.toward_hand`.
+    pub fn new(id: u32, name: &str, color: &str, build: KiteBuild, mount: KiteMount) -> Kite {
+        assert!(
+            (SENSORS_PER_SIDE_MIN..=SENSORS_PER_SIDE_MAX).contains(&build.sensors_per_side),
+            "a kite needs {SENSORS_PER_SIDE_MIN} x {SENSORS_PER_SIDE_MIN} to {SENSORS_PER_SIDE_MAX} x {SENSORS_PER_SIDE_MAX} sensors per face"
+        );
+        let KiteMount {
+            line,
+            node,
+            bridle_world,
+            toward_hand,
+        } = mount;
+        let mut geo = Geometry::of(&build);
+        let sensor_mass: Vec<f32> = geo
+            .area
+            .iter()
+            .map(|a| a * build.areal_density_kg_m2)
+            .collect();
+        let (mass_kg, cg, inertia_b) = geo.centre_on_cg(&sensor_mass);
+        geo.finish_faces();
         let inv_inertia_b = inertia_b.inverse();
         assert!(inv_inertia_b.is_finite(), "kite inertia is singular");
-        let bridle_b = bridle_geo - cg;
-        let tail_attach_b: Vec<Vec3> = tail_geo.iter().map(|t| *t - cg).collect();
+        let bridle_b = geo.bridle - cg;
+        let tail_attach_b: Vec<Vec3> = geo.tails.iter().map(|t| *t - cg).collect();
+        let Geometry {
+            faces, pos, area, ..
+        } = geo;
 
         let orientation = launch_orientation(toward_hand);
         let position = bridle_world - orientation * bridle_b;
@@ -879,7 +909,7 @@ mod tests {
 
     #[test]
     fn mass_and_inertia_of_a_plate() {
-        let k = Kite::new(1, "k", "#fff", build(), 0, 0, Vec3::ZERO, -Vec3::X);
+        let k = Kite::new(1, "k", "#fff", build(), KiteMount::at_origin());
         assert!((k.mass_kg - 0.192).abs() < 1e-5);
         // discrete plate: I_xx = m (h^2 / 12) (1 - 1/n^2) about the span axis
         let n2 = 169.0;
@@ -894,7 +924,7 @@ mod tests {
     fn centre_of_pressure_follows_the_law() {
         // kite still, wind at angle alpha onto the front face from the leading edge side
         for alpha in [10.0f32, 30.0, 60.0, 85.0] {
-            let mut k = Kite::new(1, "k", "#fff", build(), 0, 0, Vec3::ZERO, -Vec3::X);
+            let mut k = Kite::new(1, "k", "#fff", build(), KiteMount::at_origin());
             let q = Quat::IDENTITY;
             k.state.orientation = q; // body = world: sail in x-y, normal +z, leading edge +y
             let a = alpha.to_radians();
@@ -917,7 +947,7 @@ mod tests {
 
     #[test]
     fn rotation_is_damped_by_the_panels() {
-        let mut k = Kite::new(1, "k", "#fff", build(), 0, 0, Vec3::ZERO, -Vec3::X);
+        let mut k = Kite::new(1, "k", "#fff", build(), KiteMount::at_origin());
         k.state.orientation = Quat::IDENTITY;
         k.state.omega = Vec3::new(0.0, 2.0, 0.0); // yawing about the chord axis
         k.aero_table(Vec3::new(0.0, -2.0, -8.0), 1.21);
