@@ -399,3 +399,58 @@ fn every_kite_in_the_room_wears_its_own_colour() {
         }
     }
 }
+
+#[test]
+fn a_pilot_reeling_in_two_centimetre_segments_at_full_rate_keeps_the_room_running() {
+    // regression: several merges in one step underflowed the kite's node and panicked the room.
+    // On the CSM line (the thesis'): an XPBD line of 1500 segments of 2 cm is reset (non-finite)
+    // as it comes in past about 5 m, a fault of the XPBD coupling, not of the reel.
+    let scene = SCENE
+        .replace("segment_length_m = 2.0", "segment_length_m = 0.02")
+        .replace("method = \"xpbd\"", "method = \"csm\"");
+    assert_ne!(
+        scene, SCENE,
+        "the test scene's segment length is where this test expects it"
+    );
+    let mut s = setup(0, None);
+    s.scene = Scene::from_toml("short-segments", &scene).expect("test scene");
+    s.policy = PilotPolicy::SceneKite;
+    let mut r = RoomCore::new(s, Arc::new(RoomMetrics::default()));
+    let link = FakeLink::new(10_000);
+    let kite = join(&mut r, 1, Role::Pilot, &link).expect("pilot kite");
+    let start = line_length(&r, kite);
+    let mut last = start;
+    let node = |r: &RoomCore<FakeLink>| {
+        let k = r.world().kites().iter().find(|k| k.id == kite);
+        k.expect("the pilot's kite stays").node
+    };
+    assert!(
+        node(&r) > 500,
+        "the pilot's kite sits beyond 500 nodes of 2 cm: node {}",
+        node(&r)
+    );
+    r.input(
+        1,
+        Input {
+            seq: 1,
+            reel_rate_m_s: -100.0,
+            ..Input::default()
+        },
+    );
+    for _ in 0..(8 * 60) {
+        r.tick();
+        link.take();
+        assert!(node(&r) >= 3, "kite on node {}", node(&r));
+        // a reset (non-finite state contained) would bring the line back to its launch length
+        let now = line_length(&r, kite);
+        assert!(
+            now <= last + 1e-4,
+            "the line grew while reeling in: {last} -> {now} m"
+        );
+        last = now;
+    }
+    let end = line_length(&r, kite);
+    // the room keeps its shortest line (a few metres); the kite never reaches the hand
+    assert!(end < 0.25 * start, "reeled in: {start} -> {end} m");
+    assert_eq!(link.kicked(), None, "the pilot is still connected");
+}

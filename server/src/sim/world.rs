@@ -513,20 +513,12 @@ impl World {
                 0.0
             };
             if rate != 0.0 {
-                // never reel a kite into the hand: keep two nodes before the first kite
-                let first_node = slot
-                    .kites
-                    .first()
-                    .map(|&i| self.kites[i].node)
-                    .unwrap_or(usize::MAX);
-                if rate > 0.0 || first_node > 3 {
-                    let before = slot.line.positions.len();
-                    slot.line.reel(rate * dt);
-                    let shift = slot.line.positions.len() as isize - before as isize;
-                    if shift != 0 {
-                        for &i in &slot.kites {
-                            self.kites[i].node = (self.kites[i].node as isize + shift) as usize;
-                        }
+                // never reel a kite into the hand: the line keeps two nodes before its first kite
+                let first_node = slot.kites.first().map(|&i| self.kites[i].node);
+                let shift = slot.line.reel_with_body(rate * dt, first_node);
+                if shift != 0 {
+                    for &i in &slot.kites {
+                        self.kites[i].node = (self.kites[i].node as isize + shift) as usize;
                     }
                 }
             }

@@ -312,7 +312,37 @@ impl Line {
     /// Returns how many nodes were inserted at the hand (negative: removed): a caller that keeps
     /// node indices (a [`BodyLink::node`]) must shift them by this amount.
     pub fn reel(&mut self, delta_m: f32) -> isize {
+        self.reel_with_body(delta_m, None)
+    }
+
+    /// [`Line::reel`] for a line whose first body sits on node `first_body`: reeling in stops
+    /// while that body has three nodes or fewer before it (the hand and two line nodes), so a
+    /// kite is never reeled into the hand and no node carrying a body is merged away.
+    ///
+    /// The length is reeled in pieces of at most 0.4 rest lengths, each of which splits or
+    /// merges at most one segment at the hand: with segments shorter than the reel's travel in
+    /// one step (2 cm segments at 5 m/s and 60 Hz: 8 cm a step, four segments), the guard is
+    /// checked before every merge, not once per step.
+    pub fn reel_with_body(&mut self, delta_m: f32, first_body: Option<usize>) -> isize {
         assert!(delta_m.is_finite(), "reel by a non-finite length");
+        let piece = 0.4 * self.params.segment_length_m;
+        // reeling in beyond the shortest line changes nothing: bound the pieces' count
+        let mut left = delta_m.max(0.5 * self.params.segment_length_m - self.length_m());
+        let mut shift = 0isize;
+        while left != 0.0 {
+            let d = left.clamp(-piece, piece);
+            if d < 0.0 && first_body.is_some_and(|b| b as isize + shift <= 3) {
+                break;
+            }
+            shift += self.reel_piece(d);
+            left -= d;
+        }
+        shift
+    }
+
+    /// One piece of a reel (|delta_m| at most 0.4 rest lengths, or any length on a line without
+    /// a body): split or merge segments at the hand.
+    fn reel_piece(&mut self, delta_m: f32) -> isize {
         let l0 = self.params.segment_length_m;
         // the shortest line kept: one segment of half a rest length
         let min_total = 0.5 * l0;
