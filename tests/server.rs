@@ -228,6 +228,89 @@ async fn http_routes_answer() {
     ] {
         assert!(metrics.contains(series), "missing {series} in\n{metrics}");
     }
+    // Every family, its type, and a series of the room (what dashboards and `bots` read).
+    for (name, kind, series) in [
+        ("kitefest_connections_total", "counter", ""),
+        ("kitefest_connections_open", "gauge", ""),
+        ("kitefest_handshakes_refused_total", "counter", ""),
+        (
+            "kitefest_tick_duration_seconds",
+            "histogram",
+            "_bucket{room=\"festival\",le=\"+Inf\"}",
+        ),
+        (
+            "kitefest_tick_duration_rolling_seconds",
+            "gauge",
+            "{room=\"festival\",quantile=\"0.99\"}",
+        ),
+        (
+            "kitefest_tick_cpu_rolling_seconds",
+            "gauge",
+            "{room=\"festival\",quantile=\"1\"}",
+        ),
+        (
+            "kitefest_ticks_late_total",
+            "counter",
+            "{room=\"festival\"}",
+        ),
+        ("kitefest_clients", "gauge", "{room=\"festival\"}"),
+        ("kitefest_pilots", "gauge", "{room=\"festival\"}"),
+        ("kitefest_kites", "gauge", "{room=\"festival\"}"),
+        (
+            "kitefest_snapshots_queued_total",
+            "counter",
+            "{room=\"festival\"}",
+        ),
+        (
+            "kitefest_snapshots_dropped_total",
+            "counter",
+            "{room=\"festival\"}",
+        ),
+        (
+            "kitefest_snapshot_encodings_total",
+            "counter",
+            "{room=\"festival\"}",
+        ),
+        ("kitefest_send_queue_frames", "gauge", "{room=\"festival\"}"),
+        (
+            "kitefest_bytes_sent_total",
+            "counter",
+            "{room=\"festival\"}",
+        ),
+        (
+            "kitefest_frames_sent_total",
+            "counter",
+            "{room=\"festival\"}",
+        ),
+        (
+            "kitefest_clients_dropped_slow_total",
+            "counter",
+            "{room=\"festival\"}",
+        ),
+        (
+            "kitefest_clients_closed_bad_input_total",
+            "counter",
+            "{room=\"festival\"}",
+        ),
+        (
+            "kitefest_joins_refused_total",
+            "counter",
+            "{room=\"festival\"}",
+        ),
+        ("kitefest_ticks_total", "counter", "{room=\"festival\"}"),
+    ] {
+        let typed = format!("# TYPE {name} {kind}\n");
+        assert!(metrics.contains(&typed), "missing {typed:?} in\n{metrics}");
+        let line = format!("\n{name}{series} ");
+        assert!(metrics.contains(&line), "missing {line:?} in\n{metrics}");
+    }
+    assert!(server.metric("kitefest_connections_total").await >= 1.0);
+    assert!(
+        server
+            .metric("kitefest_tick_duration_seconds_count{room=\"festival\"}")
+            .await
+            > 0.0
+    );
     assert!(
         server
             .metric("kitefest_bytes_sent_total{room=\"festival\"}")

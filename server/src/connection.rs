@@ -6,7 +6,6 @@
 //! here), commands to the room ([`RoomCmd`]). A bad message closes this connection only: an
 //! `error` message, then a close frame whose reason repeats it.
 
-use std::sync::atomic::Ordering::Relaxed;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -84,8 +83,8 @@ impl Conn {
         let n = frame.len() as u64;
         self.ws.send(Message::Binary(frame)).await?;
         if let Some(m) = &self.room_metrics {
-            m.bytes_sent.fetch_add(n, Relaxed);
-            m.frames_sent.fetch_add(1, Relaxed);
+            m.bytes_sent.inc_by(n);
+            m.frames_sent.inc();
         }
         Ok(())
     }
@@ -174,8 +173,8 @@ impl Conn {
 
 /// Serves one WebSocket until it closes.
 pub async fn serve(ws: WebSocket, ctx: ConnContext) {
-    ctx.metrics.connections_total.fetch_add(1, Relaxed);
-    ctx.metrics.connections_open.fetch_add(1, Relaxed);
+    ctx.metrics.connections_total.inc();
+    ctx.metrics.connections_open.inc();
     let limits = ctx.rooms.config().limits.clone();
     let epoch = Instant::now();
     let bucket = TokenBucket::new(
@@ -199,13 +198,13 @@ pub async fn serve(ws: WebSocket, ctx: ConnContext) {
                     | ErrorCode::RateLimited
                     | ErrorCode::Protocol
             ) {
-                m.clients_closed_bad_input.fetch_add(1, Relaxed);
+                m.clients_closed_bad_input.inc();
             }
         }
         tracing::debug!(code = ?why.code, message = why.message, "closing connection");
         conn.close(&why).await;
     }
-    ctx.metrics.connections_open.fetch_sub(1, Relaxed);
+    ctx.metrics.connections_open.dec();
 }
 
 /// The connection's life; an `Err` is sent to the client before closing.
@@ -229,14 +228,14 @@ async fn run(conn: &mut Conn, ctx: &ConnContext) -> Result<(), Close> {
         role,
     } = hello
     else {
-        ctx.metrics.handshakes_refused.fetch_add(1, Relaxed);
+        ctx.metrics.handshakes_refused.inc();
         return Err(close(
             ErrorCode::Protocol,
             "the first message must be a hello",
         ));
     };
     if version != PROTOCOL_VERSION {
-        ctx.metrics.handshakes_refused.fetch_add(1, Relaxed);
+        ctx.metrics.handshakes_refused.inc();
         return Err(close(
             ErrorCode::VersionMismatch,
             format!("client speaks protocol {version}, this server {PROTOCOL_VERSION}"),
@@ -255,7 +254,7 @@ async fn run(conn: &mut Conn, ctx: &ConnContext) -> Result<(), Close> {
         attempt += 1;
         let room = ctx.rooms.get_or_open(&room_name).map_err(|e| {
             tracing::warn!(room = room_name, "hello refused: {e}");
-            ctx.metrics.handshakes_refused.fetch_add(1, Relaxed);
+            ctx.metrics.handshakes_refused.inc();
             let r = e.refusal();
             close(r.code, r.message)
         })?;
@@ -286,7 +285,7 @@ async fn run(conn: &mut Conn, ctx: &ConnContext) -> Result<(), Close> {
         match joined {
             Some(result) => {
                 let welcome = result.map_err(|r| {
-                    ctx.metrics.handshakes_refused.fetch_add(1, Relaxed);
+                    ctx.metrics.handshakes_refused.inc();
                     close(r.code, r.message)
                 })?;
                 break (room, welcome, frames, kick);
@@ -352,7 +351,7 @@ async fn joined(
                     Ok(Err(_)) => return Ok(()),
                     Err(_) => {
                         if let Some(m) = &conn.room_metrics {
-                            m.clients_dropped_slow.fetch_add(1, Relaxed);
+                            m.clients_dropped_slow.inc();
                         }
                         return Err(close(ErrorCode::TooSlow, format!("a write stalled for {write_stall:?}")));
                     }
@@ -408,8 +407,11 @@ pub fn check_input(mut i: Input, ranges: &QuantRanges) -> Result<Input, String> 
         }
     }
     if let Some(t) = &mut i.hand_target {
-        for a in 0..3 {
-            t[a] = t[a].clamp(ranges.position_min[a], ranges.position_max[a]);
+        for (c, (min, max)) in t
+            .iter_mut()
+            .zip(ranges.position_min.iter().zip(&ranges.position_max))
+        {
+            *c = c.clamp(*min, *max);
         }
     }
     if let Some(v) = &mut i.hand_velocity {

@@ -20,6 +20,7 @@ use crate::config::{ConfigError, ServerConfig};
 use crate::connection::{self, ConnContext};
 use crate::metrics::{self, ServerMetrics};
 use crate::rooms::{RoomError, Rooms};
+use prometheus_client::registry::Registry;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ServerError {
@@ -34,6 +35,8 @@ pub enum ServerError {
 #[derive(Clone)]
 struct AppState {
     ctx: ConnContext,
+    /// This server's metrics (several servers in one process keep theirs apart).
+    registry: Arc<Registry>,
 }
 
 /// Validates `config`, opens the default room, then serves as [`Server::serve`] does.
@@ -78,10 +81,12 @@ impl Server {
         let web_dir = rooms.config().web_dir.clone();
         let (down_tx, down_rx) = watch::channel(false);
         let (alive_tx, mut alive_rx) = mpsc::channel::<()>(1);
+        let server_metrics = Arc::new(ServerMetrics::default());
         let state = AppState {
+            registry: Arc::new(metrics::registry(&server_metrics, rooms.clone())),
             ctx: ConnContext {
                 rooms: rooms.clone(),
-                metrics: Arc::new(ServerMetrics::default()),
+                metrics: server_metrics,
                 shutdown: down_rx,
                 alive: alive_tx,
             },
@@ -127,6 +132,6 @@ async fn ws_upgrade(ws: WebSocketUpgrade, State(state): State<AppState>) -> Resp
 }
 
 async fn metrics_text(State(state): State<AppState>) -> impl IntoResponse {
-    let body = metrics::render(&state.ctx.metrics, &state.ctx.rooms.metrics());
-    ([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], body)
+    let body = metrics::render(&state.registry);
+    ([(header::CONTENT_TYPE, metrics::CONTENT_TYPE)], body)
 }

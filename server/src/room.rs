@@ -216,9 +216,7 @@ impl<L: ClientLink> RoomCore<L> {
     pub fn join(&mut self, req: JoinRequest<L>) -> Result<Welcome, Refusal> {
         let metrics = self.metrics.clone();
         let refuse = move |code, message: String| {
-            metrics
-                .joins_refused
-                .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            metrics.joins_refused.inc();
             Err(Refusal { code, message })
         };
         if let Some(code) = &self.setup.passcode {
@@ -424,7 +422,6 @@ impl<L: ClientLink> RoomCore<L> {
     }
 
     fn send_snapshot(&mut self) {
-        use std::sync::atomic::Ordering::Relaxed;
         let limits = &self.setup.limits;
         let state = snapshot_codec::world_state(
             &self.world,
@@ -456,7 +453,7 @@ impl<L: ClientLink> RoomCore<L> {
                         None => {
                             let p =
                                 snapshot_codec::encode(&target, baseline.map(|(_, q)| q.as_ref()));
-                            self.metrics.snapshot_encodings.fetch_add(1, Relaxed);
+                            self.metrics.snapshot_encodings.inc();
                             payloads.push((base_tick, p.clone()));
                             p
                         }
@@ -481,15 +478,15 @@ impl<L: ClientLink> RoomCore<L> {
             match sent {
                 Ok(()) => {
                     c.dropped_in_row = 0;
-                    self.metrics.snapshots_queued.fetch_add(1, Relaxed);
+                    self.metrics.snapshots_queued.inc();
                 }
                 Err(LinkError::Full) => {
                     c.dropped_in_row += 1;
-                    self.metrics.snapshots_dropped.fetch_add(1, Relaxed);
+                    self.metrics.snapshots_dropped.inc();
                     if c.dropped_in_row > limits.max_dropped_in_row {
                         let why = format!("{} snapshots in a row not read", c.dropped_in_row);
                         c.link.kick(ErrorCode::TooSlow, why);
-                        self.metrics.clients_dropped_slow.fetch_add(1, Relaxed);
+                        self.metrics.clients_dropped_slow.inc();
                         gone.push(c.id);
                     }
                 }
@@ -497,9 +494,7 @@ impl<L: ClientLink> RoomCore<L> {
             }
             queued_frames += limits.send_queue_frames.saturating_sub(c.link.free_slots());
         }
-        self.metrics
-            .queued_frames
-            .store(queued_frames as u64, Relaxed);
+        self.metrics.queued_frames.set(queued_frames as i64);
         for id in gone {
             self.leave(id);
         }
@@ -523,9 +518,7 @@ impl<L: ClientLink> RoomCore<L> {
                         ErrorCode::TooSlow,
                         "send queue full, an event could not be queued".into(),
                     );
-                    self.metrics
-                        .clients_dropped_slow
-                        .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    self.metrics.clients_dropped_slow.inc();
                     gone.push(c.id);
                 }
                 Err(LinkError::Closed) => gone.push(c.id),
@@ -610,17 +603,11 @@ impl<L: ClientLink> RoomCore<L> {
     }
 
     fn update_gauges(&self) {
-        use std::sync::atomic::Ordering::Relaxed;
+        self.metrics.clients.set(self.clients.len() as i64);
         self.metrics
-            .clients
-            .store(self.clients.len() as u64, Relaxed);
-        self.metrics.pilots.store(
-            self.clients.iter().filter(|c| c.kite.is_some()).count() as u64,
-            Relaxed,
-        );
-        self.metrics
-            .kites
-            .store(self.world.kite_ids().len() as u64, Relaxed);
+            .pilots
+            .set(self.clients.iter().filter(|c| c.kite.is_some()).count() as i64);
+        self.metrics.kites.set(self.world.kite_ids().len() as i64);
     }
 }
 

@@ -188,9 +188,7 @@ fn room_loop(
         }
         let (due, late) = pacer.due(start.elapsed());
         if late {
-            metrics
-                .ticks_late
-                .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            metrics.ticks_late.inc();
         }
         for i in 0..due {
             // Joins and inputs are taken between catch-up ticks too: a slow (SPH) room may

@@ -147,13 +147,9 @@ fn one_encoding_per_distinct_baseline_shared_by_its_clients() {
     for i in 0..5 {
         r.ack(i + 1, first);
     }
-    let before = m
-        .snapshot_encodings
-        .load(std::sync::atomic::Ordering::Relaxed);
+    let before = m.snapshot_encodings.get();
     while !r.tick() {}
-    let after = m
-        .snapshot_encodings
-        .load(std::sync::atomic::Ordering::Relaxed);
+    let after = m.snapshot_encodings.get();
     assert_eq!(
         after - before,
         2,
@@ -196,9 +192,7 @@ fn a_client_that_does_not_read_loses_snapshots_then_is_kicked() {
         good_got += snapshots(&good.take()).len();
     }
     assert_eq!(slow.kicked(), Some(ErrorCode::TooSlow));
-    let dropped = m
-        .snapshots_dropped
-        .load(std::sync::atomic::Ordering::Relaxed);
+    let dropped = m.snapshots_dropped.get();
     assert_eq!(
         dropped,
         limits.max_dropped_in_row as u64 + 1,
@@ -210,11 +204,7 @@ fn a_client_that_does_not_read_loses_snapshots_then_is_kicked() {
     );
     assert_eq!(good_got, 200, "the reading client got every snapshot");
     assert_eq!(r.client_count(), 1);
-    assert_eq!(
-        m.clients_dropped_slow
-            .load(std::sync::atomic::Ordering::Relaxed),
-        1
-    );
+    assert_eq!(m.clients_dropped_slow.get(), 1);
 }
 
 #[test]
