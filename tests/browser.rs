@@ -1,7 +1,7 @@
 //! The web client in a real browser: headless Chromium (Debian's `chromium` package), driven by
 //! `tests/browser/e2e.mjs` with `playwright-core` (a devDependency of `web-client/`, installed by
-//! the server crate's build script). The test starts `kitefest serve` on a free loopback port,
-//! loads the page as a pilot, and asserts that
+//! this package's build script, `build.rs`). The test starts `kitefest serve` on a free loopback
+//! port, loads the page as a pilot, and asserts that
 //! - the page runs without script errors,
 //! - the canvas draws the pilot's kite: its colour covers pixels in a screenshot with only that
 //!   kite drawn that it does not cover in a screenshot of the same moment with no kite drawn
@@ -74,8 +74,8 @@ fn run_browser(url: &str, out_dir: &Path) -> serde_json::Value {
     let driver = repo_root().join("web-client/node_modules/playwright-core/package.json");
     assert!(
         driver.exists(),
-        "playwright-core is not installed in web-client/node_modules (the server crate's build \
-         script runs `npm ci` there; run it by hand if the build had no npm)"
+        "playwright-core is not installed in web-client/node_modules (the kitefest package's \
+         build script, build.rs, runs `npm ci` there; run it by hand if the build had no npm)"
     );
     let mut child = Command::new("node")
         .arg(repo_root().join("tests/browser/e2e.mjs"))

@@ -1,7 +1,10 @@
 //! Installs the web client's npm packages when they are missing, so that `cargo run` on a fresh
 //! clone serves a working page: the page imports the ESM build of `@msgpack/msgpack` from
-//! `web-client/node_modules/`, which the server serves as static files. The browser test's
-//! driver (`playwright-core`, a devDependency) comes with the same install.
+//! `web-client/node_modules/`, which `kitefest serve` serves as static files. The browser test's
+//! driver (`playwright-core`, a devDependency) comes with the same install. This is the build
+//! script of the `kitefest` package, the binary that serves the page, so it runs before the
+//! binary and before this package's integration tests (`tests/browser.rs`) are compiled. The
+//! server library only serves the directory it is configured with and needs no npm to build.
 //!
 //! Runs `npm ci` (exactly the versions of `package-lock.json`) when `@msgpack/msgpack` is not
 //! installed, or when the lock file is newer than the installed tree. Cargo re-runs this script
@@ -13,10 +16,10 @@ use std::process::Command;
 
 fn main() {
     let manifest_dir = std::env::var("CARGO_MANIFEST_DIR").expect("cargo sets CARGO_MANIFEST_DIR");
-    let web = Path::new(&manifest_dir).join("..").join("web-client");
-    println!("cargo:rerun-if-changed=../web-client/package.json");
-    println!("cargo:rerun-if-changed=../web-client/package-lock.json");
-    println!("cargo:rerun-if-changed=../web-client/node_modules/@msgpack/msgpack/package.json");
+    let web = Path::new(&manifest_dir).join("web-client");
+    println!("cargo:rerun-if-changed=web-client/package.json");
+    println!("cargo:rerun-if-changed=web-client/package-lock.json");
+    println!("cargo:rerun-if-changed=web-client/node_modules/@msgpack/msgpack/package.json");
 
     let lock = web.join("package-lock.json");
     let library = web.join("node_modules/@msgpack/msgpack/package.json");
@@ -39,7 +42,7 @@ fn main() {
     match output {
         Ok(out) if out.status.success() => {
             // Cargo would see the install's fresh timestamp on the watched file as a change made
-            // after this script started and run it (and rebuild this crate) once more: date the
+            // after this script started and run it (and rebuild this package) once more: date the
             // file back to the lock it was installed from.
             if let Some(t) = modified(&lock) {
                 let _ = std::fs::File::options()
