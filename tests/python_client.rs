@@ -1,21 +1,24 @@
 //! A client written only from `docs/protocol.md` in another language (Python with the `msgpack`
 //! package and a standard-library WebSocket) joins a server and decodes keyframes and deltas.
 //!
-//! Needs `python3` with `msgpack` installed (`pip install msgpack`); this test installs nothing.
+//! Runs it in a virtual environment under the target directory that the first test makes with
+//! the packages of `tests/python/requirements.txt` (`msgpack`), so the machine needs `python3`
+//! (with its `venv` module, or `pip`) and pip the Python package index, once.
 
+mod python_env;
 mod spawned_server;
 
 use std::process::Command;
 
 fn python(args: &[&str]) -> std::process::Output {
-    Command::new("python3")
+    Command::new(python_env::python())
         .arg(concat!(
             env!("CARGO_MANIFEST_DIR"),
             "/tests/python/client.py"
         ))
         .args(args)
         .output()
-        .expect("python3 must be installed (with `pip install msgpack`)")
+        .expect("run the test environment's python")
 }
 
 fn last_json_line(out: &std::process::Output) -> serde_json::Value {
