@@ -1,132 +1,23 @@
 //! Thin WebSocket client shared by `fly` and `bots`: connect, hello, welcome, then a stream of
-//! decoded messages. Snapshots are decoded against the baselines kept in a [`SnapshotDecoder`]
-//! (sans-IO, tested in memory) and acknowledged as they arrive.
+//! decoded messages. Snapshots are decoded against the baselines kept in the protocol's
+//! [`SnapshotDecoder`] (sans-IO, tested in memory there) and acknowledged as they arrive.
 
-use std::collections::{HashMap, VecDeque};
+use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
 use futures_util::{FutureExt, SinkExt, StreamExt};
+use kitefest_protocol::client_state::{SnapshotDecoder, SnapshotError};
 use kitefest_protocol::codec::{self, MAX_SERVER_MSG_BYTES};
-use kitefest_protocol::delta::{self, DeltaError};
-use kitefest_protocol::msg::{
-    ClientMsg, ErrorCode, Event, Input, KiteInfo, Role, ServerMsg, Snapshot, Welcome,
-};
-use kitefest_protocol::quant::{QuantState, WorldState};
-use kitefest_protocol::{KiteId, Tick, PROTOCOL_VERSION};
+use kitefest_protocol::msg::{ClientMsg, ErrorCode, Event, Input, Role, ServerMsg, Welcome};
+use kitefest_protocol::{Tick, PROTOCOL_VERSION};
 use tokio::net::TcpStream;
 use tokio_tungstenite::tungstenite::protocol::WebSocketConfig;
 use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::{MaybeTlsStream, WebSocketStream};
 
-/// Decoded states kept as baselines: the server codes against a tick this client acknowledged,
-/// which is at most a round trip old (64 snapshots at 30 Hz are two seconds).
-pub const BASELINES_KEPT: usize = 64;
-
 /// How long a connection may take to be welcomed.
 const WELCOME_TIMEOUT: Duration = Duration::from_secs(10);
-
-#[derive(Debug)]
-pub enum SnapshotError {
-    /// The snapshot's baseline is not among the kept states (dropped, not acknowledged).
-    UnknownBaseline(Tick),
-    /// The payload does not decode.
-    Payload(DeltaError),
-}
-
-impl std::fmt::Display for SnapshotError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            SnapshotError::UnknownBaseline(t) => write!(f, "snapshot against unknown baseline {t}"),
-            SnapshotError::Payload(e) => write!(f, "bad snapshot payload: {e}"),
-        }
-    }
-}
-
-impl std::error::Error for SnapshotError {}
-
-/// Baselines and the latest decoded state of a room. Feed it every snapshot in arrival order.
-pub struct SnapshotDecoder {
-    welcome: Welcome,
-    /// (tick, state), oldest first.
-    baselines: VecDeque<(Tick, QuantState)>,
-    latest: Option<(Tick, WorldState)>,
-    /// Static description of every kite known, from the welcome and `kite_added` events.
-    kites: HashMap<KiteId, KiteInfo>,
-}
-
-impl SnapshotDecoder {
-    pub fn new(welcome: Welcome) -> Self {
-        let kites = welcome
-            .room
-            .kites
-            .iter()
-            .map(|k| (k.id, k.clone()))
-            .collect();
-        Self {
-            welcome,
-            baselines: VecDeque::new(),
-            latest: None,
-            kites,
-        }
-    }
-
-    pub fn welcome(&self) -> &Welcome {
-        &self.welcome
-    }
-
-    /// Decodes `snap`; on success its state becomes the latest (when newer) and a baseline, and
-    /// the caller acknowledges `snap.tick`.
-    pub fn apply(&mut self, snap: &Snapshot) -> Result<&WorldState, SnapshotError> {
-        let baseline = if snap.keyframe {
-            None
-        } else {
-            let found = self
-                .baselines
-                .iter()
-                .rev()
-                .find(|(t, _)| *t == snap.baseline);
-            Some(
-                &found
-                    .ok_or(SnapshotError::UnknownBaseline(snap.baseline))?
-                    .1,
-            )
-        };
-        let q = delta::decode(&snap.payload, baseline).map_err(SnapshotError::Payload)?;
-        let world = q.dequantize(&self.welcome.room.ranges);
-        if self.baselines.len() == BASELINES_KEPT {
-            self.baselines.pop_front();
-        }
-        self.baselines.push_back((snap.tick, q));
-        if self.latest.as_ref().is_none_or(|(t, _)| *t < snap.tick) {
-            self.latest = Some((snap.tick, world));
-        }
-        Ok(&self.latest.as_ref().expect("just set").1)
-    }
-
-    pub fn on_events(&mut self, events: &[Event]) {
-        for e in events {
-            match e {
-                Event::KiteAdded { kite } => {
-                    self.kites.insert(kite.id, kite.clone());
-                }
-                Event::KiteRemoved { kite_id } => {
-                    self.kites.remove(kite_id);
-                }
-                _ => {}
-            }
-        }
-    }
-
-    /// Latest decoded state and its tick.
-    pub fn latest(&self) -> Option<(Tick, &WorldState)> {
-        self.latest.as_ref().map(|(t, w)| (*t, w))
-    }
-
-    pub fn kite_info(&self, id: KiteId) -> Option<&KiteInfo> {
-        self.kites.get(&id)
-    }
-}
 
 /// What a client asks for in its hello.
 #[derive(Debug, Clone)]
@@ -333,115 +224,5 @@ fn close_reason(f: Option<tokio_tungstenite::tungstenite::protocol::CloseFrame>)
         Some(f) if !f.reason.is_empty() => format!("closed by the server: {}", f.reason),
         Some(f) => format!("closed by the server (code {})", u16::from(f.code)),
         None => "closed by the server".into(),
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use kitefest_protocol::msg::RoomInfo;
-    use kitefest_protocol::quant::{KiteState, QuantRanges};
-
-    fn welcome() -> Welcome {
-        Welcome {
-            version: PROTOCOL_VERSION,
-            player_id: 1,
-            kite_id: Some(1),
-            tick_hz: 60.0,
-            snapshot_hz: 30.0,
-            room: RoomInfo {
-                name: "festival".into(),
-                description: String::new(),
-                kites: vec![],
-                wind_m_s: [5.0, 0.0, 0.0],
-                sph_wind: false,
-                ranges: QuantRanges::default(),
-                rooms: vec![],
-            },
-        }
-    }
-
-    fn world(x: f32, ids: &[u32]) -> WorldState {
-        WorldState {
-            kites: ids
-                .iter()
-                .map(|&id| KiteState {
-                    id,
-                    position: [x, 20.0, id as f32],
-                    orientation: [0.0, 0.0, 0.0, 1.0],
-                    line_length_m: 30.0,
-                    hand: [0.0, 1.0, id as f32],
-                    ..Default::default()
-                })
-                .collect(),
-            ..Default::default()
-        }
-    }
-
-    /// The server side of the exchange, in memory: states quantized and coded like a room does.
-    fn snapshot(tick: Tick, state: &WorldState, baseline: Option<(Tick, &WorldState)>) -> Snapshot {
-        let r = QuantRanges::default();
-        let q = QuantState::quantize(state, &r);
-        let payload = match baseline {
-            Some((_, b)) => delta::encode(&q, Some(&QuantState::quantize(b, &r))),
-            None => delta::encode(&q, None),
-        };
-        Snapshot {
-            tick,
-            baseline: baseline.map_or(tick, |(t, _)| t),
-            keyframe: baseline.is_none(),
-            ack_input: 0,
-            payload,
-        }
-    }
-
-    #[test]
-    fn deltas_decode_against_the_baseline_they_name_among_those_kept() {
-        let mut d = SnapshotDecoder::new(welcome());
-        let w0 = world(1.0, &[1, 2]);
-        let w1 = world(2.0, &[1, 2, 3]);
-        let w2 = world(3.0, &[2, 3]);
-        d.apply(&snapshot(10, &w0, None)).unwrap();
-        d.apply(&snapshot(12, &w1, Some((10, &w0)))).unwrap();
-        // Coded against the older tick 10, not the latest 12 (an ack still in flight).
-        let s = d
-            .apply(&snapshot(14, &w2, Some((10, &w0))))
-            .unwrap()
-            .clone();
-        assert_eq!(s.kites.iter().map(|k| k.id).collect::<Vec<_>>(), [2, 3]);
-        assert!((s.kites[0].position[0] - 3.0).abs() < 0.01);
-        assert_eq!(d.latest().unwrap().0, 14);
-    }
-
-    #[test]
-    fn a_delta_against_an_unknown_baseline_is_refused_and_changes_nothing() {
-        let mut d = SnapshotDecoder::new(welcome());
-        let w0 = world(1.0, &[1]);
-        d.apply(&snapshot(10, &w0, None)).unwrap();
-        let err = d
-            .apply(&snapshot(12, &world(2.0, &[1]), Some((11, &w0))))
-            .unwrap_err();
-        assert!(matches!(err, SnapshotError::UnknownBaseline(11)));
-        assert_eq!(d.latest().unwrap().0, 10);
-    }
-
-    #[test]
-    fn an_older_snapshot_arriving_late_does_not_replace_the_latest() {
-        let mut d = SnapshotDecoder::new(welcome());
-        d.apply(&snapshot(20, &world(5.0, &[1]), None)).unwrap();
-        d.apply(&snapshot(18, &world(4.0, &[1]), None)).unwrap();
-        assert_eq!(d.latest().unwrap().0, 20);
-    }
-
-    #[test]
-    fn only_the_last_baselines_are_kept() {
-        let mut d = SnapshotDecoder::new(welcome());
-        let w = world(1.0, &[1]);
-        for t in 0..(BASELINES_KEPT as u64 + 10) {
-            d.apply(&snapshot(t, &w, None)).unwrap();
-        }
-        assert_eq!(d.baselines.len(), BASELINES_KEPT);
-        assert!(d.apply(&snapshot(100, &w, Some((5, &w)))).is_err());
-        assert!(d.apply(&snapshot(101, &w, Some((70, &w)))).is_ok());
     }
 }

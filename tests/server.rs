@@ -31,7 +31,7 @@ async fn a_client_is_welcomed_and_gets_snapshots_at_the_configured_rate() {
     let mut a = Client::join(&default, Role::Pilot).await;
     let mut b = Client::join(&custom, Role::Spectator).await;
 
-    let w = &a.welcome;
+    let w = a.welcome();
     assert_eq!((w.tick_hz, w.snapshot_hz), (60.0, 30.0));
     let own = w
         .room
@@ -44,7 +44,11 @@ async fn a_client_is_welcomed_and_gets_snapshots_at_the_configured_rate() {
     assert!(w.room.rooms.contains(&"festival".to_string()));
     assert_eq!(w.room.name, "festival");
     assert_eq!(
-        (b.welcome.tick_hz, b.welcome.snapshot_hz, b.welcome.kite_id),
+        (
+            b.welcome().tick_hz,
+            b.welcome().snapshot_hz,
+            b.welcome().kite_id
+        ),
         (40.0, 20.0, None)
     );
 
@@ -264,18 +268,18 @@ async fn a_thesis_room_lends_its_scene_kite_to_one_pilot() {
     })
     .await;
     let mut first = Client::join_with(&server, hello("thesis-single", Role::Pilot, None)).await;
-    assert_eq!(first.welcome.room.name, "thesis-single");
+    assert_eq!(first.welcome().room.name, "thesis-single");
     assert!(
         first
-            .welcome
+            .welcome()
             .room
             .rooms
             .contains(&"thesis-single".to_string()),
         "rooms are discovered from scene files"
     );
-    let scene_kite = first.welcome.room.kites[0].id;
+    let scene_kite = first.welcome().room.kites[0].id;
     assert_eq!(
-        first.welcome.kite_id,
+        first.welcome().kite_id,
         Some(scene_kite),
         "the pilot flies the scene's kite"
     );
@@ -290,7 +294,7 @@ async fn a_thesis_room_lends_its_scene_kite_to_one_pilot() {
     first.snapshot().await;
     // The festival is unaffected and still has its own kites.
     let festival = Client::join(&server, Role::Spectator).await;
-    assert!(festival.welcome.room.kites.len() >= 3);
+    assert!(festival.welcome().room.kites.len() >= 3);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -12,12 +12,16 @@
 //!   in the integer coding of [`varint`] (LEB128 varints, zigzag for signed values).
 //! - [`smallest_three`] (orientations) and `resample` (lines and tails to a few control points)
 //!   are the two codings [`quant`] builds on.
+//! - [`client_state`]: a client's side of the exchange, the baselines it keeps and the state it
+//!   decodes from each snapshot ([`client_state::SnapshotDecoder`]).
 //!
 //! The server calls `QuantState::quantize` once per snapshot tick and `delta::encode` once per
 //! distinct client baseline; a client calls `delta::decode` against the baseline the snapshot
-//! names and `QuantState::dequantize` with the welcome's ranges. `docs/protocol.md` is the
+//! names and `QuantState::dequantize` with the welcome's ranges, which
+//! [`client_state::SnapshotDecoder::apply`] does for it. `docs/protocol.md` is the
 //! byte-level description for clients in other languages.
 
+pub mod client_state;
 pub mod codec;
 pub mod delta;
 pub mod msg;

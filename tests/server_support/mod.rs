@@ -1,20 +1,20 @@
 //! Loopback harness for the server tests: an in-process server on 127.0.0.1:0 with a test scene,
-//! and a tokio-tungstenite client that decodes snapshots against the baselines it acknowledged.
+//! and a tokio-tungstenite client that decodes snapshots with the protocol's
+//! [`SnapshotDecoder`] (the baselines it acknowledged) and acknowledges each.
 #![allow(dead_code)]
 
-use std::collections::VecDeque;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::Duration;
 
 use futures_util::{SinkExt, StreamExt};
+use kitefest_protocol::client_state::SnapshotDecoder;
 use kitefest_protocol::codec::{decode_server, encode_client};
 use kitefest_protocol::msg::{ClientMsg, ErrorCode, Input, Role, ServerMsg, Snapshot, Welcome};
-use kitefest_protocol::quant::{KiteState, QuantState, WorldState};
-use kitefest_protocol::{KiteId, Tick, PROTOCOL_VERSION};
+use kitefest_protocol::quant::{KiteState, WorldState};
+use kitefest_protocol::{KiteId, PROTOCOL_VERSION};
 use kitefest_server::config::ServerConfig;
-use kitefest_server::snapshot_codec;
 use tokio::net::{TcpSocket, TcpStream};
 use tokio::sync::oneshot;
 use tokio_tungstenite::tungstenite::protocol::frame::coding::CloseCode;
@@ -203,8 +203,7 @@ pub async fn expect_error_message_then_close(
 /// A joined client that decodes and acknowledges snapshots.
 pub struct Client {
     pub ws: Ws,
-    pub welcome: Welcome,
-    baselines: VecDeque<(Tick, QuantState)>,
+    pub decoder: SnapshotDecoder,
     pub seq: u32,
 }
 
@@ -219,16 +218,19 @@ impl Client {
         match next(&mut ws, Duration::from_secs(10)).await {
             Got::Msg(ServerMsg::Welcome(welcome)) => Client {
                 ws,
-                welcome,
-                baselines: VecDeque::new(),
+                decoder: SnapshotDecoder::new(welcome),
                 seq: 0,
             },
             other => panic!("expected a welcome, got {other:?}"),
         }
     }
 
+    pub fn welcome(&self) -> &Welcome {
+        self.decoder.welcome()
+    }
+
     pub fn kite_id(&self) -> KiteId {
-        self.welcome.kite_id.expect("a pilot")
+        self.welcome().kite_id.expect("a pilot")
     }
 
     /// The next snapshot, decoded and acknowledged (other messages are skipped).
@@ -236,24 +238,20 @@ impl Client {
         loop {
             match next(&mut self.ws, Duration::from_secs(10)).await {
                 Got::Msg(ServerMsg::Snapshot(s)) => {
-                    let base = if s.keyframe {
-                        None
-                    } else {
-                        let b = self.baselines.iter().find(|(t, _)| *t == s.baseline);
-                        Some(
-                            &b.expect("the server codes against a tick this client acknowledged")
-                                .1,
-                        )
-                    };
-                    let q = snapshot_codec::decode(&s.payload, base).expect("payload decodes");
-                    let state = snapshot_codec::dequantize(&q, &self.welcome.room.ranges);
-                    self.baselines.push_back((s.tick, q));
-                    while self.baselines.len() > 64 {
-                        self.baselines.pop_front();
-                    }
+                    let state = self
+                        .decoder
+                        .apply(&s)
+                        .expect("the server codes against a tick this client acknowledged")
+                        .clone();
+                    assert_eq!(
+                        self.decoder.latest().map(|(t, _)| t),
+                        Some(s.tick),
+                        "snapshot ticks grow"
+                    );
                     send(&mut self.ws, &ClientMsg::Ack { tick: s.tick }).await;
                     return (s, state);
                 }
+                Got::Msg(ServerMsg::Events { events, .. }) => self.decoder.on_events(&events),
                 Got::Msg(_) => {}
                 other => panic!("expected a snapshot, got {other:?}"),
             }
