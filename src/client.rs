@@ -34,6 +34,8 @@ pub struct JoinParams {
 pub enum Incoming {
     /// A snapshot was decoded (the state is in [`Client::decoder`]) and acknowledged.
     Snapshot {
+        /// The room tick the snapshot was taken at.
+        tick: Tick,
         keyframe: bool,
         ack_input: u32,
     },
@@ -160,6 +162,7 @@ impl Client {
                     Ok(_) => {
                         self.pending_ack = Some(self.pending_ack.map_or(s.tick, |t| t.max(s.tick)));
                         Incoming::Snapshot {
+                            tick: s.tick,
                             keyframe: s.keyframe,
                             ack_input: s.ack_input,
                         }

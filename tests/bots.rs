@@ -34,13 +34,23 @@ fn eight_bots_for_three_seconds_receive_snapshots_without_errors() {
     assert_eq!(v["clients"], 8);
     assert_eq!(v["pilots"], 3);
     assert_eq!(v["errors"], 0, "errors: {}", v["error_samples"]);
-    // The server sends 30 snapshots/s; a generous floor that a loaded machine still meets, and
-    // every client (the minimum) gets them.
-    let min = v["snapshots_per_s_min"].as_f64().unwrap();
-    assert!(min >= 10.0, "a client got only {min} snapshots/s");
+    // Judged by the room's ticks, not the clock: every client has at least two snapshots, and
+    // of the snapshots the room took between a client's first and last (one every 2 ticks at
+    // 60 ticks/s and 30 snapshots/s) it received most, and never more. A loaded machine slows
+    // the room, not this share; a client that waited long for a core loses a few.
     assert!(
-        v["snapshots_per_s_median"].as_f64().unwrap() <= 31.0,
-        "more snapshots than sent: {v}"
+        v["snapshot_tick_span_min"].as_u64().unwrap() >= 2,
+        "a client got fewer than two snapshots: {v}"
+    );
+    let share_min = v["snapshot_share_min"].as_f64().unwrap();
+    assert!(
+        share_min >= 0.75,
+        "a client got only {:.0} % of the room's snapshots: {v}",
+        100.0 * share_min
+    );
+    assert!(
+        v["snapshot_share_max"].as_f64().unwrap() <= 1.0,
+        "more snapshots than the room's ticks allow: {v}"
     );
     // Pilots' inputs are acknowledged in snapshots.
     assert!(

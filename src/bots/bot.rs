@@ -50,6 +50,8 @@ pub async fn run(
         }
     };
     let _ = joined.send(()).await;
+    stats.ticks_per_snapshot =
+        f64::from(client.welcome().tick_hz) / f64::from(client.welcome().snapshot_hz);
     let begun = Instant::now();
     let phase = index as f64 * 0.37;
     let mut window: Option<Window> = None;
@@ -92,9 +94,11 @@ pub async fn run(
                 let now = Instant::now();
                 let measuring = window.is_some_and(|w| now >= w.start && now < w.end);
                 match msg {
-                    Ok(Incoming::Snapshot { keyframe, ack_input, .. }) => {
+                    Ok(Incoming::Snapshot { tick, keyframe, ack_input }) => {
                         if measuring {
                             stats.snapshots += 1;
+                            stats.first_tick.get_or_insert(tick);
+                            stats.last_tick = Some(tick);
                             stats.keyframes += keyframe as u64;
                             if let Some(prev) = last_snapshot {
                                 let us = (now - prev).as_micros() as u64;

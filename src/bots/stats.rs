@@ -1,6 +1,7 @@
 //! What one bot measured, and the summary table over all bots.
 
 use hdrhistogram::Histogram;
+use kitefest_protocol::Tick;
 use serde::Serialize;
 
 use super::server_metrics::ServerFigures;
@@ -9,6 +10,11 @@ use super::server_metrics::ServerFigures;
 pub struct BotStats {
     pub pilot: bool,
     pub snapshots: u64,
+    /// Room ticks of the first and the last snapshot received in the window.
+    pub first_tick: Option<Tick>,
+    pub last_tick: Option<Tick>,
+    /// Room ticks per snapshot (`tick_hz / snapshot_hz` of the welcome).
+    pub ticks_per_snapshot: f64,
     pub keyframes: u64,
     /// WebSocket payload bytes received in the window.
     pub bytes: u64,
@@ -26,6 +32,9 @@ impl BotStats {
         Self {
             pilot,
             snapshots: 0,
+            first_tick: None,
+            last_tick: None,
+            ticks_per_snapshot: 1.0,
             keyframes: 0,
             bytes: 0,
             interval_us: histogram(),
@@ -33,6 +42,24 @@ impl BotStats {
             errors: Vec::new(),
             kites_max: 0,
         }
+    }
+
+    /// Room ticks from the first to the last snapshot received in the window.
+    pub fn tick_span(&self) -> u64 {
+        match (self.first_tick, self.last_tick) {
+            (Some(a), Some(b)) => b.saturating_sub(a),
+            _ => 0,
+        }
+    }
+
+    /// Snapshots received over those the room took from the first to the last received
+    /// (1: every one; less: some dropped or lost); judged by the room's ticks, not the clock.
+    pub fn snapshot_share(&self) -> f64 {
+        if self.snapshots == 0 {
+            return 0.0;
+        }
+        let taken = (self.tick_span() as f64 / self.ticks_per_snapshot).round() + 1.0;
+        self.snapshots as f64 / taken
     }
 }
 
@@ -49,6 +76,12 @@ pub struct Summary {
     pub seconds: f64,
     pub snapshots_per_s_min: f64,
     pub snapshots_per_s_median: f64,
+    /// Least and most, over clients, of the snapshots received out of those the room took
+    /// between the client's first and last snapshot tick in the window (1: all of them).
+    pub snapshot_share_min: f64,
+    pub snapshot_share_max: f64,
+    /// Fewest room ticks any client's snapshots spanned in the window.
+    pub snapshot_tick_span_min: u64,
     pub interval_ms_p50: f64,
     pub interval_ms_p99: f64,
     pub bytes_per_client_per_s_median: f64,
@@ -109,6 +142,17 @@ pub fn summarize(
         seconds,
         snapshots_per_s_min: rates.iter().cloned().reduce(f64::min).unwrap_or(0.0),
         snapshots_per_s_median: median(&mut rates),
+        snapshot_share_min: bots
+            .iter()
+            .map(BotStats::snapshot_share)
+            .reduce(f64::min)
+            .unwrap_or(0.0),
+        snapshot_share_max: bots
+            .iter()
+            .map(BotStats::snapshot_share)
+            .reduce(f64::max)
+            .unwrap_or(0.0),
+        snapshot_tick_span_min: bots.iter().map(BotStats::tick_span).min().unwrap_or(0),
         interval_ms_p50: ms(&interval, 0.5),
         interval_ms_p99: ms(&interval, 0.99),
         bytes_per_client_per_s_median: bytes_median,
@@ -148,6 +192,14 @@ impl std::fmt::Display for Summary {
             f,
             "{:<30} min {:.1}   median {:.1}",
             "snapshots/s per client", self.snapshots_per_s_min, self.snapshots_per_s_median
+        )?;
+        writeln!(
+            f,
+            "{:<30} min {:.1} %   max {:.1} %   (over at least {} room ticks)",
+            "snapshots received of taken",
+            100.0 * self.snapshot_share_min,
+            100.0 * self.snapshot_share_max,
+            self.snapshot_tick_span_min
         )?;
         writeln!(
             f,
@@ -201,5 +253,41 @@ impl std::fmt::Display for Summary {
             write!(f, "\n  {e}")?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn bot(ticks: impl IntoIterator<Item = Tick>) -> BotStats {
+        let mut b = BotStats::new(false);
+        b.ticks_per_snapshot = 2.0;
+        for t in ticks {
+            b.snapshots += 1;
+            b.first_tick.get_or_insert(t);
+            b.last_tick = Some(t);
+        }
+        b
+    }
+
+    #[test]
+    fn the_snapshot_share_counts_the_rooms_snapshot_ticks_between_first_and_last() {
+        let all = bot((1..=59).step_by(2));
+        assert_eq!((all.tick_span(), all.snapshot_share()), (58, 1.0));
+        let some_lost = bot((1..=59).step_by(2).filter(|t| ![9, 11, 31].contains(t)));
+        assert_eq!(some_lost.snapshot_share(), 27.0 / 30.0);
+        // A room that sent a snapshot every tick: 9 of the 5 it should have taken.
+        assert_eq!(bot(1..=9).snapshot_share(), 1.8);
+        assert_eq!(bot([]).snapshot_share(), 0.0);
+        let s = summarize("ws://x", 1.0, &[all, some_lost], None);
+        assert_eq!(
+            (
+                s.snapshot_share_min,
+                s.snapshot_share_max,
+                s.snapshot_tick_span_min
+            ),
+            (0.9, 1.0, 58)
+        );
     }
 }
