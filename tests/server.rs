@@ -6,18 +6,36 @@ mod server_support;
 use std::time::{Duration, Instant};
 
 use kitefest_protocol::msg::{ErrorCode, Input, Role};
+use kitefest_protocol::quant::WorldState;
 use server_support::*;
 use tokio_tungstenite::tungstenite::protocol::frame::coding::CloseCode;
 
-/// Snapshots received in `secs` seconds.
-async fn count_snapshots(c: &mut Client, secs: f64) -> usize {
-    let end = Instant::now() + Duration::from_secs_f64(secs);
-    let mut n = 0;
-    while Instant::now() < end {
-        c.snapshot().await;
-        n += 1;
-    }
-    n
+/// The most room ticks back to back after the room thread waited for a core
+/// (`room_runner::MAX_CATCH_UP_TICKS`), plus one.
+const CATCH_UP_TICKS: u64 = 31;
+
+/// Reads `n` snapshots and judges them by their ticks: one every `ticks_per_snapshot` ticks, a
+/// gap only where the server counts a dropped snapshot, and never more ticks than the room's
+/// clock allows since `since` (before the client joined). A loaded machine only slows the
+/// room, so that bound holds however slow the machine is; no lower bound on the rate is judged.
+async fn judge_snapshot_ticks(c: &mut Client, server: &TestServer, n: usize, since: Instant) {
+    let every = c.ticks_per_snapshot();
+    let ticks = c.snapshot_ticks(n).await;
+    let elapsed = since.elapsed().as_secs_f64();
+    let dropped = server
+        .metric("kitefest_snapshots_dropped_total{room=\"festival\"}")
+        .await;
+    let missed = missed_snapshots(&ticks, every);
+    assert!(
+        missed as f64 <= dropped,
+        "{missed} snapshots missing from ticks {ticks:?}, the server dropped {dropped}"
+    );
+    let span = ticks[n - 1] - ticks[0];
+    let tick_hz = c.welcome().tick_hz as f64;
+    assert!(
+        span as f64 <= elapsed * tick_hz + CATCH_UP_TICKS as f64,
+        "{span} ticks in {elapsed:.2} s: faster than {tick_hz} ticks/s"
+    );
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -25,9 +43,10 @@ async fn a_client_is_welcomed_and_gets_snapshots_at_the_configured_rate() {
     let default = TestServer::start(|_| {}).await;
     let custom = TestServer::start(|c| {
         c.tick_hz = 40.0;
-        c.snapshot_hz = 20.0;
+        c.snapshot_hz = 10.0;
     })
     .await;
+    let since = Instant::now();
     let mut a = Client::join(&default, Role::Pilot).await;
     let mut b = Client::join(&custom, Role::Spectator).await;
 
@@ -49,63 +68,82 @@ async fn a_client_is_welcomed_and_gets_snapshots_at_the_configured_rate() {
             b.welcome().snapshot_hz,
             b.welcome().kite_id
         ),
-        (40.0, 20.0, None)
+        (40.0, 10.0, None)
     );
+    assert_eq!((a.ticks_per_snapshot(), b.ticks_per_snapshot()), (2, 4));
 
-    a.snapshot().await;
-    b.snapshot().await;
-    let (na, nb) = tokio::join!(count_snapshots(&mut a, 5.0), count_snapshots(&mut b, 5.0));
-    assert!(
-        (120..=180).contains(&na),
-        "{na} snapshots in 5 s at 30 Hz (20 % bound)"
-    );
-    assert!(
-        (80..=120).contains(&nb),
-        "{nb} snapshots in 5 s at 20 Hz (20 % bound)"
+    // Two seconds of snapshots at 30 Hz and four at 10 Hz, however long they take.
+    tokio::join!(
+        judge_snapshot_ticks(&mut a, &default, 60, since),
+        judge_snapshot_ticks(&mut b, &custom, 40, since)
     );
     let (s, state) = a.snapshot().await;
     assert!(!s.keyframe, "an acknowledging client gets deltas");
     assert!(state.kites.iter().any(|k| k.id == a.kite_id()));
 }
 
+/// The first snapshot that shows input `seq` applied: from its tick on, the input holds.
+async fn applied(c: &mut Client, seq: u32) -> (kitefest_protocol::msg::Snapshot, WorldState) {
+    c.snapshot_until(&format!("applying input {seq}"), |s, _| s.ack_input >= seq)
+        .await
+}
+
+/// Tolerance of a line length: the 1 mm quantization step of both ends and f32 sums.
+const LENGTH_TOLERANCE_M: f32 = 0.005;
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn reeling_in_shortens_the_pilots_line_in_later_snapshots() {
     let server = TestServer::start(|_| {}).await;
     let mut p = Client::join(&server, Role::Pilot).await;
     let id = p.kite_id();
-    let (_, s0) = p.snapshot().await;
-    let l0 = kite(&s0, id).line_length_m;
-    let mut seq = 0;
-    let end = Instant::now() + Duration::from_millis(1500);
-    while Instant::now() < end {
-        seq = p
-            .input(Input {
-                reel_rate_m_s: -2.0,
-                ..Input::default()
-            })
-            .await;
-        p.snapshot().await;
-    }
-    p.input(Input {
-        reel_rate_m_s: 0.0,
-        ..Input::default()
-    })
-    .await;
-    let mut last = None;
-    for _ in 0..10 {
-        last = Some(p.snapshot().await);
-    }
-    let (snap, s1) = last.expect("snapshots");
-    let l1 = kite(&s1, id).line_length_m;
-    // 2 m/s for about 1.5 s: about 3 m shorter; the bound allows for scheduling on a busy machine.
+    let tick_hz = p.welcome().tick_hz;
+    let l_start = kite(&p.snapshot().await.1, id).line_length_m;
+    let seq = p
+        .input(Input {
+            reel_rate_m_s: -2.0,
+            ..Input::default()
+        })
+        .await;
+    let (s0, w0) = applied(&mut p, seq).await;
+    let l0 = kite(&w0, id).line_length_m;
     assert!(
-        l1 < l0 - 1.5 && l1 > l0 - 4.5,
-        "line {l0} m -> {l1} m after reeling in at 2 m/s for 1.5 s"
+        l0 < l_start,
+        "the line shortens from the tick the input applies"
     );
+    // 1.5 s of simulated time later the line is 2 m/s x 1.5 s = 3 m shorter.
+    let (s1, w1) = p
+        .snapshot_until("90 ticks later", |s, _| s.tick >= s0.tick + 90)
+        .await;
+    let l1 = kite(&w1, id).line_length_m;
+    let simulated_s = (s1.tick - s0.tick) as f32 / tick_hz;
+    let want = l0 - 2.0 * simulated_s;
     assert!(
-        snap.ack_input > seq,
+        (l1 - want).abs() < LENGTH_TOLERANCE_M,
+        "line {l0} m at tick {} -> {l1} m at tick {}: reeling in at 2 m/s for {simulated_s} s \
+         gives {want} m",
+        s0.tick,
+        s1.tick
+    );
+    let stop = p
+        .input(Input {
+            reel_rate_m_s: 0.0,
+            ..Input::default()
+        })
+        .await;
+    let (s2, w2) = applied(&mut p, stop).await;
+    assert!(
+        s2.ack_input > seq,
         "the snapshot echoes the applied input seq ({} > {seq})",
-        snap.ack_input
+        s2.ack_input
+    );
+    let l2 = kite(&w2, id).line_length_m;
+    let (_, w3) = p
+        .snapshot_until("30 ticks later", |s, _| s.tick >= s2.tick + 30)
+        .await;
+    let l3 = kite(&w3, id).line_length_m;
+    assert!(
+        (l3 - l2).abs() < LENGTH_TOLERANCE_M,
+        "the line stays {l2} m once the reel stops, not {l3} m"
     );
 }
 
@@ -117,32 +155,47 @@ async fn a_second_client_cannot_steer_the_first_clients_kite() {
     let mut watcher = Client::join(&server, Role::Spectator).await;
     let (ka, kb) = (a.kite_id(), b.kite_id());
     assert_ne!(ka, kb);
-    let (_, s0) = watcher.snapshot().await;
-    let (a0, b0) = (kite(&s0, ka).line_length_m, kite(&s0, kb).line_length_m);
-    let end = Instant::now() + Duration::from_millis(1500);
-    while Instant::now() < end {
-        // B reels out; a spectator's input is ignored; A does nothing.
-        b.input(Input {
+    let tick_hz = b.welcome().tick_hz;
+    // B reels out; a spectator's input is ignored; A does nothing.
+    let seq = b
+        .input(Input {
             reel_rate_m_s: 3.0,
             hand_velocity: Some([0.0, 0.0, 2.0]),
             ..Input::default()
         })
         .await;
+    let (s0, w0) = applied(&mut b, seq).await;
+    let (a0, b0) = (kite(&w0, ka).line_length_m, kite(&w0, kb).line_length_m);
+    // Every client reads on, for 90 ticks (1.5 s simulated) after B's input applied.
+    let deadline = Instant::now() + DEADLINE;
+    let (s1, w1) = loop {
         watcher
             .input(Input {
                 reel_rate_m_s: -3.0,
                 ..Input::default()
             })
             .await;
-        watcher.snapshot().await;
-        b.snapshot().await;
         a.snapshot().await;
-    }
-    let (_, s1) = watcher.snapshot().await;
-    let (a1, b1) = (kite(&s1, ka).line_length_m, kite(&s1, kb).line_length_m);
-    assert!(b1 > b0 + 2.0, "B's own line reeled out: {b0} -> {b1}");
+        b.snapshot().await;
+        let (s, w) = watcher.snapshot().await;
+        if s.tick >= s0.tick + 90 {
+            break (s, w);
+        }
+        assert!(
+            Instant::now() < deadline,
+            "no tick {} within {DEADLINE:?}",
+            s0.tick + 90
+        );
+    };
+    let (a1, b1) = (kite(&w1, ka).line_length_m, kite(&w1, kb).line_length_m);
+    let simulated_s = (s1.tick - s0.tick) as f32 / tick_hz;
+    let want = b0 + 3.0 * simulated_s;
     assert!(
-        (a1 - a0).abs() < 0.05,
+        (b1 - want).abs() < LENGTH_TOLERANCE_M,
+        "B's own line reeled out at 3 m/s for {simulated_s} s: {b0} m -> {b1} m, not {want} m"
+    );
+    assert!(
+        (a1 - a0).abs() < LENGTH_TOLERANCE_M,
         "A's line did not change: {a0} -> {a1}"
     );
 }
@@ -322,24 +375,28 @@ async fn an_idle_room_stops_and_reopens_on_the_next_hello() {
     })
     .await;
     let ticks = "kitefest_ticks_total{room=\"thesis-single\"}";
+    let festival = "kitefest_ticks_total{room=\"festival\"}";
     let mut c = Client::join_with(&server, hello("thesis-single", Role::Spectator, None)).await;
     c.snapshot().await;
     drop(c);
-    tokio::time::sleep(Duration::from_millis(1500)).await;
-    let t1 = server.metric(ticks).await;
-    tokio::time::sleep(Duration::from_millis(500)).await;
-    assert_eq!(
-        server.metric(ticks).await,
-        t1,
-        "the room without clients stopped ticking"
-    );
-    let festival = "kitefest_ticks_total{room=\"festival\"}";
-    let f1 = server.metric(festival).await;
-    tokio::time::sleep(Duration::from_millis(200)).await;
-    assert!(
-        server.metric(festival).await > f1,
-        "the festival runs without clients"
-    );
+    // The festival, which runs without clients, is the clock: the room has stopped once it
+    // ran no tick while the festival ran a simulated second.
+    let deadline = Instant::now() + DEADLINE;
+    let (mut t0, mut f0) = (server.metric(ticks).await, server.metric(festival).await);
+    loop {
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        let (t1, f1) = (server.metric(ticks).await, server.metric(festival).await);
+        if t1 != t0 {
+            (t0, f0) = (t1, f1);
+        } else if f1 - f0 >= 60.0 {
+            break;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the room without clients still ticks after {DEADLINE:?} (tick {t1}), or the \
+             festival does not (tick {f1})"
+        );
+    }
     let mut again = Client::join_with(&server, hello("thesis-single", Role::Spectator, None)).await;
     again.snapshot().await;
     again.snapshot().await;

@@ -6,20 +6,24 @@
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU32, Ordering};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use futures_util::{SinkExt, StreamExt};
 use kitefest_protocol::client_state::SnapshotDecoder;
 use kitefest_protocol::codec::{decode_server, encode_client};
 use kitefest_protocol::msg::{ClientMsg, ErrorCode, Input, Role, ServerMsg, Snapshot, Welcome};
 use kitefest_protocol::quant::{KiteState, WorldState};
-use kitefest_protocol::{KiteId, PROTOCOL_VERSION};
+use kitefest_protocol::{KiteId, Tick, PROTOCOL_VERSION};
 use kitefest_server::config::ServerConfig;
 use tokio::net::{TcpSocket, TcpStream};
 use tokio::sync::oneshot;
 use tokio_tungstenite::tungstenite::protocol::frame::coding::CloseCode;
 use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::WebSocketStream;
+
+/// How long a test waits for a condition before it fails: generous, since a loaded machine
+/// runs the server slowly. Tests judge by the ticks the server stamps, not by how fast they come.
+pub const DEADLINE: Duration = Duration::from_secs(60);
 
 /// A festival of one scene kite on a 30 m line (the room tops it up with server kites).
 pub const FESTIVAL_SCENE: &str = include_str!("../../server/src/loopback_festival.toml");
@@ -258,6 +262,42 @@ impl Client {
         }
     }
 
+    /// Reads snapshots until `done` holds for one, which is returned; panics after [`DEADLINE`].
+    pub async fn snapshot_until(
+        &mut self,
+        what: &str,
+        mut done: impl FnMut(&Snapshot, &WorldState) -> bool,
+    ) -> (Snapshot, WorldState) {
+        let deadline = Instant::now() + DEADLINE;
+        loop {
+            let (s, state) = self.snapshot().await;
+            if done(&s, &state) {
+                return (s, state);
+            }
+            assert!(
+                Instant::now() < deadline,
+                "no snapshot {what} within {DEADLINE:?} (last at tick {})",
+                s.tick
+            );
+        }
+    }
+
+    /// The ticks of the next `n` snapshots; panics when they take longer than [`DEADLINE`].
+    pub async fn snapshot_ticks(&mut self, n: usize) -> Vec<Tick> {
+        let mut ticks = Vec::with_capacity(n);
+        self.snapshot_until(&format!("{n} of {n}"), |s, _| {
+            ticks.push(s.tick);
+            ticks.len() == n
+        })
+        .await;
+        ticks
+    }
+
+    /// Room ticks between two snapshots (`tick_hz / snapshot_hz` of the welcome).
+    pub fn ticks_per_snapshot(&self) -> u64 {
+        ticks_per_snapshot(self.welcome())
+    }
+
     pub async fn input(&mut self, input: Input) -> u32 {
         self.seq += 1;
         send(
@@ -270,6 +310,37 @@ impl Client {
         .await;
         self.seq
     }
+}
+
+/// Room ticks between two snapshots: `tick_hz / snapshot_hz`, a whole number in these tests.
+pub fn ticks_per_snapshot(w: &Welcome) -> u64 {
+    let every = w.tick_hz / w.snapshot_hz;
+    assert!(
+        every >= 1.0 && every.fract() == 0.0,
+        "{} Hz ticks, {} Hz snapshots",
+        w.tick_hz,
+        w.snapshot_hz
+    );
+    every as u64
+}
+
+/// Snapshots a client missed between its first and its last, on the room's grid of one snapshot
+/// every `every` ticks. Panics when two consecutive ticks are not a positive multiple of `every`
+/// apart: a snapshot off the grid, repeated or out of order.
+pub fn missed_snapshots(ticks: &[Tick], every: u64) -> u64 {
+    ticks
+        .windows(2)
+        .map(|w| {
+            let gap = w[1].saturating_sub(w[0]);
+            assert!(
+                gap > 0 && gap % every == 0,
+                "snapshot ticks {} then {}: not one snapshot every {every} ticks",
+                w[0],
+                w[1]
+            );
+            gap / every - 1
+        })
+        .sum()
 }
 
 pub fn kite(state: &WorldState, id: KiteId) -> &KiteState {
