@@ -7,9 +7,35 @@ use std::time::{Duration, Instant};
 
 use futures_util::SinkExt;
 use kitefest_protocol::msg::{ClientMsg, ErrorCode, Role, ServerMsg};
+use kitefest_protocol::Tick;
 use server_support::*;
 use tokio_tungstenite::tungstenite::protocol::frame::coding::CloseCode;
 use tokio_tungstenite::tungstenite::Message;
+
+/// Reads `c`'s snapshots until one at or after the tick `until` names (once it names one);
+/// returns the client and the ticks of every snapshot it read. Panics on anything but a
+/// snapshot, and when the tick is not reached within [`DEADLINE`] of being named.
+async fn read_until(
+    mut c: Client,
+    mut until: tokio::sync::watch::Receiver<Option<Tick>>,
+) -> (Client, Vec<Tick>) {
+    let mut ticks = Vec::new();
+    let mut deadline = None;
+    loop {
+        let (s, _) = c.snapshot().await;
+        ticks.push(s.tick);
+        if let Some(target) = *until.borrow_and_update() {
+            if s.tick >= target {
+                return (c, ticks);
+            }
+            let d = *deadline.get_or_insert_with(|| Instant::now() + DEADLINE);
+            assert!(
+                Instant::now() < d,
+                "no snapshot at tick {target} within {DEADLINE:?}"
+            );
+        }
+    }
+}
 
 /// A joined connection, its welcome read, for sending bad things on.
 async fn joined_raw(server: &TestServer) -> Ws {
@@ -24,8 +50,12 @@ async fn joined_raw(server: &TestServer) -> Ws {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn malformed_and_oversize_frames_close_only_their_own_connection() {
     let server = TestServer::start(|_| {}).await;
-    let mut good = Client::join(&server, Role::Spectator).await;
-    good.snapshot().await;
+    let good = Client::join(&server, Role::Spectator).await;
+    let every = good.ticks_per_snapshot();
+    // The well-behaved client reads throughout, on a task of its own, until a snapshot at or
+    // after the tick it is given.
+    let (until_tx, until) = tokio::sync::watch::channel(None);
+    let good = tokio::spawn(read_until(good, until));
 
     let mut malformed = joined_raw(&server).await;
     let mut oversize = joined_raw(&server).await;
@@ -68,14 +98,23 @@ async fn malformed_and_oversize_frames_close_only_their_own_connection() {
         assert_eq!((code, close), (want, want_close), "reason: {reason}");
         assert!(!reason.is_empty());
     }
-    // The well-behaved client never noticed: a second of snapshots at the full rate.
-    let start = Instant::now();
-    let mut n = 0;
-    while start.elapsed() < Duration::from_secs(1) {
-        good.snapshot().await;
-        n += 1;
-    }
-    assert!(n >= 24, "{n} snapshots in 1 s after the bad clients closed");
+    // The well-behaved client never noticed: it reads on for 30 snapshots after the bad clients
+    // closed, every snapshot tick present that the server did not count as dropped.
+    let closed_at = server
+        .metric("kitefest_ticks_total{room=\"festival\"}")
+        .await as Tick;
+    // (A reader that ended early reports why when joined.)
+    let _ = until_tx.send(Some(closed_at + 30 * every));
+    let (_good, ticks) = good.await.expect("the good client was served throughout");
+    let missed = missed_snapshots(&ticks, every);
+    let dropped = server
+        .metric("kitefest_snapshots_dropped_total{room=\"festival\"}")
+        .await;
+    assert!(
+        missed as f64 <= dropped && missed as usize <= ticks.len() / 10,
+        "the good client missed {missed} of {} snapshots (ticks {ticks:?}), {dropped} dropped",
+        ticks.len() as u64 + missed
+    );
     assert_eq!(
         server.metric("kitefest_clients{room=\"festival\"}").await,
         1.0
@@ -107,14 +146,18 @@ async fn a_client_over_the_message_rate_is_closed() {
         (ErrorCode::RateLimited, CloseCode::Policy),
         "{reason}"
     );
-    // A pilot at 60 inputs and 30 acks per second stays.
-    let start = Instant::now();
-    while start.elapsed() < Duration::from_secs(2) {
+    // A pilot at 60 inputs and 30 acks per second stays: two inputs and an ack per snapshot,
+    // for 60 snapshots (two seconds of the room's ticks, however long they take).
+    for _ in 0..60 {
         good.input(kitefest_protocol::msg::Input::default()).await;
         good.snapshot().await;
         good.input(kitefest_protocol::msg::Input::default()).await;
     }
     good.snapshot().await;
+    assert_eq!(
+        server.metric("kitefest_clients{room=\"festival\"}").await,
+        1.0
+    );
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -122,7 +165,8 @@ async fn a_client_that_never_reads_is_dropped_and_memory_stays_bounded() {
     // Twenty server kites make snapshots of about 2 KB, so a stalled socket fills in seconds.
     let server = TestServer::start(|c| c.festival_server_kites = 20).await;
     let mut good = Client::join(&server, Role::Spectator).await;
-    good.snapshot().await;
+    let every = good.ticks_per_snapshot();
+    let mut ticks = vec![good.snapshot().await.0.tick];
     let rss0 = rss_bytes();
     let queue_bound = server.metric("kitefest_clients{room=\"festival\"}").await as usize + 1;
 
@@ -131,11 +175,9 @@ async fn a_client_that_never_reads_is_dropped_and_memory_stays_bounded() {
     // From here on `stalled` reads nothing.
     let start = Instant::now();
     let mut max_queue = 0.0f64;
-    let mut got = 0;
     loop {
-        good.snapshot().await;
-        got += 1;
-        if got % 15 == 0 {
+        ticks.push(good.snapshot().await.0.tick);
+        if ticks.len() % 15 == 0 {
             max_queue = max_queue.max(
                 server
                     .metric("kitefest_send_queue_frames{room=\"festival\"}")
@@ -150,11 +192,10 @@ async fn a_client_that_never_reads_is_dropped_and_memory_stays_bounded() {
             }
         }
         assert!(
-            start.elapsed() < Duration::from_secs(60),
-            "the stalled client was not dropped within 60 s"
+            start.elapsed() < DEADLINE,
+            "the stalled client was not dropped within {DEADLINE:?}"
         );
     }
-    let dropped_after = start.elapsed();
     assert!(
         server
             .metric("kitefest_snapshots_dropped_total{room=\"festival\"}")
@@ -185,11 +226,17 @@ async fn a_client_that_never_reads_is_dropped_and_memory_stays_bounded() {
         }
     }
     assert!(ended, "the stalled connection was closed");
-    // And the good client was served throughout: about 30 snapshots a second.
-    let rate = got as f64 / dropped_after.as_secs_f64();
+    // And the good client was served throughout: it has the room's snapshot ticks from its
+    // first to its last, short of at most a tenth (a test process that waited for a core for
+    // a second; the dropped count also holds the stalled client's).
+    let missed = missed_snapshots(&ticks, every);
+    let dropped = server
+        .metric("kitefest_snapshots_dropped_total{room=\"festival\"}")
+        .await;
     assert!(
-        rate > 24.0,
-        "good client got {rate:.1} snapshots/s while another stalled"
+        missed as f64 <= dropped && missed as usize <= ticks.len() / 10,
+        "the good client missed {missed} of {} snapshots while another stalled",
+        ticks.len() as u64 + missed
     );
     assert_eq!(
         server.metric("kitefest_clients{room=\"festival\"}").await,
