@@ -247,7 +247,7 @@ async fn run(conn: &mut Conn, ctx: &ConnContext) -> Result<(), Close> {
     // A room closing for idleness just as this hello arrives drops the hello: then the room is
     // opened again, once.
     let mut attempt = 0;
-    let (room, welcome, mut frames, mut kick) = loop {
+    let (room, welcome, frames, kick) = loop {
         attempt += 1;
         let room = ctx.rooms.get_or_open(&room_name).map_err(|e| {
             tracing::warn!(room = room_name, "hello refused: {e}");
@@ -292,35 +292,48 @@ async fn run(conn: &mut Conn, ctx: &ConnContext) -> Result<(), Close> {
         }
     };
     conn.room_metrics = Some(room.metrics.clone());
-    let ranges = welcome.room.ranges.clone();
-    let result = joined(
-        conn,
-        &room,
+    let mut session = Session {
+        ranges: welcome.room.ranges.clone(),
+        room: &room,
         player,
         role,
-        welcome,
-        ranges,
-        &mut frames,
-        &mut kick,
-        &mut shutdown,
-    )
-    .await;
+        frames,
+        kick,
+    };
+    let result = joined(conn, &mut session, welcome, &mut shutdown).await;
     let _ = room.commands.send(RoomCmd::Leave { player }).await;
     result
 }
 
-#[allow(clippy::too_many_arguments)]
-async fn joined(
-    conn: &mut Conn,
-    room: &RoomHandle,
+/// A joined client as the connection task keeps it: its room, who it is there, and the channels
+/// the room feeds it through.
+struct Session<'a> {
+    room: &'a RoomHandle,
     player: u32,
     role: Role,
-    welcome: kitefest_protocol::msg::Welcome,
+    /// The room's quantization ranges: inputs are clamped into them.
     ranges: QuantRanges,
-    frames: &mut mpsc::Receiver<Bytes>,
-    kick: &mut oneshot::Receiver<Kick>,
+    /// Snapshots and events the room queued for this client (the bounded send queue).
+    frames: mpsc::Receiver<Bytes>,
+    /// The room giving up on this client (it did not read its snapshots), once.
+    kick: oneshot::Receiver<Kick>,
+}
+
+async fn joined(
+    conn: &mut Conn,
+    session: &mut Session<'_>,
+    welcome: kitefest_protocol::msg::Welcome,
     shutdown: &mut watch::Receiver<bool>,
 ) -> Result<(), Close> {
+    let Session {
+        room,
+        player,
+        role,
+        ranges,
+        frames,
+        kick,
+    } = session;
+    let (room, player, role) = (*room, *player, *role);
     let write_stall = conn.limits.write_stall;
     conn.send_msg(&ServerMsg::Welcome(welcome))
         .await
@@ -362,7 +375,7 @@ async fn joined(
                 Inbound::Msg(ClientMsg::Input(input)) => {
                     // Spectators only watch: their inputs are dropped here, before the room.
                     if role == Role::Pilot {
-                        let input = check_input(input, &ranges).map_err(|why| close(ErrorCode::Malformed, why))?;
+                        let input = check_input(input, ranges).map_err(|why| close(ErrorCode::Malformed, why))?;
                         send_cmd(room, RoomCmd::Input { player, input }).await?;
                     }
                 }
