@@ -6,6 +6,9 @@
 //! `cargo test --release --test lines -- --ignored --nocapture` adds the sweep over geometries,
 //! methods and time steps quoted in `docs/RESULTS.md`.
 
+// `!(x < bound)` is meant: a NaN must fail the check.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 use std::path::PathBuf;
 
 use glam::{Mat3, Vec3};
@@ -149,6 +152,19 @@ fn catenary_line(
     )
 }
 
+/// Whether `measured` matches `quote`, a figure as the docs print it, within one unit of the
+/// quote's last digit ("+0.09": 0.08 to 0.10; "-63": -64 to -62).
+fn matches_quote(measured: f64, quote: &str) -> bool {
+    let quoted: f64 = quote.parse().expect("a quoted figure");
+    let decimals = quote.split_once('.').map_or(0, |(_, d)| d.len());
+    (measured - quoted).abs() <= 10f64.powi(-(decimals as i32)) * (1.0 + 1e-9)
+}
+
+/// Sag error of a run against the catenary, %.
+fn sag_error_pct(run: &CatenaryRun, reference: &Catenary) -> f64 {
+    100.0 * (run.sag_m / reference.sag_mid_m() - 1.0)
+}
+
 /// The scene's catenary, for each method stable at its time step (the explicit line is not, see
 /// `explicit_line_blows_up_where_csm_stays_bounded`).
 #[test]
@@ -208,7 +224,100 @@ fn pinned_line_settles_to_its_catenary() {
     assert!(failures.is_empty(), "{failures:#?}");
 }
 
-/// Sag error per geometry, method and time step (the figures of `docs/RESULTS.md`).
+/// CSM's sag error on pinned catenaries (1.5 g/m, 0.1 m segments, 40 s, the last 10 s
+/// averaged) per span and time step, the largest strain of every case, and the end tensions on
+/// `line-catenary` at 60 Hz: the figures quoted in `server/src/sim/line/csm.rs`.
+#[test]
+fn csm_sag_error_over_span_and_time_step() {
+    // (span m, length m, [(steps per second, quoted sag error %)])
+    type Row = (f32, f32, &'static [(u32, &'static str)]);
+    let rows: [Row; 5] = [
+        (
+            1.0,
+            1.2,
+            &[(30, "-1.08"), (60, "-9.50"), (120, "-62.7"), (240, "-90.5")],
+        ),
+        (
+            5.0,
+            5.5,
+            &[(30, "+0.01"), (60, "+0.09"), (120, "+0.39"), (240, "+1.09")],
+        ),
+        (
+            10.0,
+            10.5,
+            &[(30, "+0.00"), (60, "+0.02"), (120, "+0.08"), (240, "+0.29")],
+        ),
+        (
+            20.0,
+            20.4,
+            &[
+                (20, "+0.00"),
+                (30, "+0.00"),
+                (60, "+0.00"),
+                (120, "+0.01"),
+                (240, "+0.04"),
+            ],
+        ),
+        (
+            30.0,
+            30.15,
+            &[(30, "+0.00"), (60, "+0.00"), (120, "+0.00"), (240, "+0.01")],
+        ),
+    ];
+    const STRAIN_BOUND: f32 = 3e-5;
+    const END_TENSION_QUOTE: &str = "-0.03";
+    let w = 0.0015 * GRAVITY_M_S2 as f64;
+    let mut failures = Vec::new();
+    let mut largest_strain = 0.0f32;
+    for (span, length, cases) in rows {
+        let reference = Catenary::solve(span as f64, 0.0, length as f64, w);
+        println!(
+            "span {span} m, length {length} m: sag {:.4} m, end tension {:.4} N, bottom radius {:.1} m",
+            reference.sag_mid_m(),
+            reference.tension_first_n(),
+            reference.min_radius_of_curvature_m()
+        );
+        for &(hz, quote) in cases {
+            let (line, wind, hand) = catenary_line(span, length, LineMethod::Csm, |_| {});
+            let r = run_catenary(line, &wind, hand, span, 1.0 / hz as f32, 40.0);
+            let err = sag_error_pct(&r, &reference);
+            let t_ref = reference.tension_first_n();
+            let hand_err = 100.0 * (r.tension_hand_n / t_ref - 1.0);
+            let end_err = 100.0 * (r.tension_end_n / t_ref - 1.0);
+            println!(
+                "  dt 1/{hz}: sag error {err:+.4} % (quoted {quote}), hand tension {hand_err:+.4} %, end tension {end_err:+.4} %, largest strain {:.5} %",
+                100.0 * r.max_strain
+            );
+            if !r.finite || !matches_quote(err, quote) {
+                failures.push(format!(
+                    "span {span} m dt 1/{hz}: sag error {err} %, quoted {quote} %"
+                ));
+            }
+            if span == 20.0 && hz == 60 {
+                for (end, e) in [("hand", hand_err), ("far end", end_err)] {
+                    if !matches_quote(e, END_TENSION_QUOTE) {
+                        failures.push(format!(
+                            "line-catenary at 60 Hz: {end} tension error {e} %, quoted {END_TENSION_QUOTE} %"
+                        ));
+                    }
+                }
+            }
+            largest_strain = largest_strain.max(r.max_strain);
+        }
+    }
+    println!("largest strain of all: {:.5} %", 100.0 * largest_strain);
+    if !(largest_strain < STRAIN_BOUND) {
+        failures.push(format!(
+            "largest strain {largest_strain}, quoted below {STRAIN_BOUND}"
+        ));
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+}
+
+/// A tool, not a claim: sag error and tensions of every method over the catenary grid of
+/// `csm_sag_error_over_span_and_time_step` (about 2 minutes of CPU in release). Its CSM column
+/// is asserted there; the XPBD and mass-spring columns are quoted nowhere (the explicit line
+/// blows up at every one of these steps).
 #[test]
 #[ignore]
 fn catenary_sweep() {
@@ -225,7 +334,7 @@ fn catenary_sweep() {
             "span {span} m length {length} m: sag {:.4} m, tension {:.4} N, bottom radius {:.1} m",
             reference.sag_mid_m(),
             reference.tension_first_n(),
-            reference.a_m
+            reference.min_radius_of_curvature_m()
         );
         for dt in [1.0 / 30.0, 1.0 / 60.0, 1.0 / 120.0, 1.0 / 240.0] {
             for (method, label) in [
@@ -238,7 +347,7 @@ fn catenary_sweep() {
                 println!(
                     "  dt 1/{:.0} {label:>11}: sag err {:+7.2} %, hand T {:.4} N, end T {:.4} N, max strain {:.3} %{}",
                     1.0 / dt,
-                    100.0 * (r.sag_m / reference.sag_mid_m() - 1.0),
+                    sag_error_pct(&r, &reference),
                     r.tension_hand_n,
                     r.tension_end_n,
                     100.0 * r.max_strain,
@@ -528,22 +637,36 @@ fn reeling_changes_length_by_the_reeled_amount() {
     }
 }
 
+/// Shape matching's bending stiffness goes with alpha / dt^2 (quoted in
+/// `server/src/sim/line/csm.rs`): on the 1 m span of 1.2 m alpha 0.2 at 1/60 and 1/240 s sags as
+/// alpha 0.8 at 1/30 and 1/120 s (`csm_sag_error_over_span_and_time_step`), alpha 0 leaves the
+/// chain that strain limiting holds, and on `line-catenary` alpha changes nothing.
 #[test]
-#[ignore]
-fn csm_alpha_sweep() {
-    let reference = Catenary::solve(20.0, 0.0, 20.4, 0.0015 * 9.81);
-    for alpha in [0.0f32, 0.2, 0.8] {
+fn csm_bending_stiffness_goes_with_alpha_over_dt_squared() {
+    let w = 0.0015 * GRAVITY_M_S2 as f64;
+    let mut failures = Vec::new();
+    for (span, length, alpha, hz, quote) in [
+        (1.0f32, 1.2f32, 0.0f32, 60u32, "+0.36"),
+        (1.0, 1.2, 0.0, 240, "+0.36"),
+        (1.0, 1.2, 0.2, 60, "-1.08"),
+        (1.0, 1.2, 0.2, 240, "-62.7"),
+        (20.0, 20.4, 0.0, 60, "+0.00"),
+        (20.0, 20.4, 0.2, 60, "+0.00"),
+        (20.0, 20.4, 0.8, 60, "+0.00"),
+    ] {
+        let reference = Catenary::solve(span as f64, 0.0, length as f64, w);
         let (line, wind, hand) =
-            catenary_line(20.0, 20.4, LineMethod::Csm, |p| p.csm.alpha = alpha);
-        let r = run_catenary(line, &wind, hand, 20.0, 1.0 / 60.0, 40.0);
-        println!(
-            "alpha {alpha}: sag err {:+.2} % hand T {:.4} end T {:.4} ref {:.4}",
-            100.0 * (r.sag_m / reference.sag_mid_m() - 1.0),
-            r.tension_hand_n,
-            r.tension_end_n,
-            reference.tension_first_n()
-        );
+            catenary_line(span, length, LineMethod::Csm, |p| p.csm.alpha = alpha);
+        let r = run_catenary(line, &wind, hand, span, 1.0 / hz as f32, 40.0);
+        let err = sag_error_pct(&r, &reference);
+        println!("span {span} m, alpha {alpha}, dt 1/{hz}: sag error {err:+.4} % (quoted {quote})");
+        if !r.finite || !matches_quote(err, quote) {
+            failures.push(format!(
+                "span {span} m alpha {alpha} dt 1/{hz}: sag error {err} %, quoted {quote} %"
+            ));
+        }
     }
+    assert!(failures.is_empty(), "{failures:#?}");
 }
 
 #[test]
@@ -640,24 +763,6 @@ fn tail_hangs_by_its_weight_and_streams_in_wind() {
                 "8 m/s: the tail pulls downwind and down, {f_mean:?}"
             );
         }
-    }
-}
-
-/// CSM at the kite-scale catenary over time steps (convergence of the direct projection).
-#[test]
-#[ignore]
-fn csm_dt_sweep() {
-    let reference = Catenary::solve(20.0, 0.0, 20.4, 0.0015 * GRAVITY_M_S2 as f64);
-    for dt in [1.0f32 / 20.0, 1.0 / 30.0, 1.0 / 60.0] {
-        let (line, wind, hand) = catenary_line(20.0, 20.4, LineMethod::Csm, |_| {});
-        let r = run_catenary(line, &wind, hand, 20.0, dt, 40.0);
-        println!(
-            "csm dt 1/{:.0}: sag err {:+.2} %, hand T {:.4} N, max strain {:.3} %",
-            1.0 / dt,
-            100.0 * (r.sag_m / reference.sag_mid_m() - 1.0),
-            r.tension_hand_n,
-            100.0 * r.max_strain
-        );
     }
 }
 

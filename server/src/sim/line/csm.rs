@@ -47,26 +47,31 @@
 //! stiffness of `alpha m / dt^2`: at equilibrium a node hangs about `g dt^2 / alpha` below its
 //! goal, a bending stiffness that grows as dt shrinks and that a real string lacks. For a
 //! uniformly curved arc the averaged goals fall on the arc, so only changes of curvature are
-//! resisted, and the error shows on tight curves (`catenary_sweep` in `tests/lines.rs`, sag error
-//! at 1/30, 1/60, 1/120, 1/240 s, 1.5 g/m, 0.1 m segments):
-//! - span 1 m, length 1.2 m (bottom radius 0.5 m): -1.1, -9.5, -63, -90 %: the trap;
+//! resisted, and the error shows on tight curves. Sag error against the catenary at 1/30, 1/60,
+//! 1/120, 1/240 s, 1.5 g/m, 0.1 m segments (asserted, each within one unit of its last digit,
+//! by `csm_sag_error_over_span_and_time_step` in `tests/lines.rs`, as are the largest strain
+//! and the end tensions below):
+//! - span 1 m, length 1.2 m (bottom radius 0.5 m): -1.08, -9.50, -62.7, -90.5 %: the trap;
 //! - span 5 m, 5.5 m (3.3 m): +0.01, +0.09, +0.39, +1.09 %;
-//! - span 10 m, 10.5 m (9.2 m): +0.00, +0.02, +0.08, +0.29 %; span 20 m, 20.4 m (29 m, the
-//!   `line-catenary` scene): under 0.1 %;
+//! - span 10 m, 10.5 m (9.2 m): +0.00, +0.02, +0.08, +0.29 %;
+//! - span 20 m, 20.4 m (29 m, the `line-catenary` scene): +0.00, +0.00, +0.01, +0.04 %, and
+//!   +0.00 % at 1/20 s;
 //! - span 30 m, 30.15 m (87 m): +0.00, +0.00, +0.00, +0.01 %.
 //!
-//! (Before the projection stopped relative to its own move, its steps ended before a small
-//! dt's small moves were done: -3.6 and -3.4 % on the 5 m span at 1/120 and 1/240 s, -0.27 and
-//! +0.24 % on the 30 m one at 1/30 and 1/60 s.)
+//! The error goes with alpha / dt^2 (`csm_bending_stiffness_goes_with_alpha_over_dt_squared`):
+//! on the 1 m span alpha 0.2 at 1/60 and 1/240 s sags -1.08 and -62.7 %, as alpha 0.8 does at
+//! 1/30 and 1/120 s; with alpha 0 (no shape matching: the chain strain limiting holds) it sags
+//! +0.36 % at both steps. On `line-catenary` at 1/60 s alpha 0, 0.2 and 0.8 all give +0.00 %.
 //!
 //! A kite line at flying tension has a radius of hundreds of metres, so the trap does not bite
-//! there. The largest strain is at most 0.01 % in every case of the sweep. (The projection in
-//! its earlier form, with the geometric stiffness as extra mass on each node alone, ran away on
-//! long, nearly straight pinned lines, 20 m at 1/30 s and 30 m at any dt; its steps fell back to
-//! the sweeps and kept 2 to 380 % of strain.) The sweeps remain the fallback of a step whose
-//! projection leaves a segment longer than 1.5 l0 or a non-finite node.
+//! there. The largest strain is below 0.003 % in every case of the table. (Earlier forms of the
+//! projection did worse on this table: one stopped relative to its first move, so a small dt's
+//! small moves were left undone; one, with the geometric stiffness as extra mass on each node
+//! alone, ran away on long, nearly straight pinned lines and fell back to the sweeps.) The
+//! sweeps remain the fallback of a step whose projection leaves a segment longer than 1.5 l0 or
+//! a non-finite node.
 //! The end tensions of a pinned line come from its momentum balance split along the two end
-//! segments: +1.1 % on `line-catenary` at 60 Hz.
+//! segments: -0.03 % at both ends on `line-catenary` at 60 Hz.
 
 use std::cell::RefCell;
 
@@ -222,10 +227,11 @@ fn step_in(
 /// momentum balance needs: `H = sum(m dv / dt - f) + sum(p_body) / dt^2` over the free nodes and
 /// the bodies' impulses (exact in statics: a hanging mass gives its weight plus the line's, a
 /// kite its pull). With a fixed end the same balance is split between pulls along the two end
-/// segments (+1.6 % on `line-catenary`). The per-segment tensions (`Line::segment_tensions_n`)
-/// are the least-squares string fit of the motion ([`segment_tensions`](super::segment_tensions)), which node jitter
-/// biases low (7 to 28 % on pinned catenaries); they are fitted only for a line without a body
-/// at its far end (zero otherwise), whose end tension is that body's pull.
+/// segments (-0.03 % on `line-catenary` at 60 Hz, `csm_sag_error_over_span_and_time_step`).
+/// The per-segment tensions (`Line::segment_tensions_n`) are the least-squares string fit of
+/// the motion ([`segment_tensions`](super::segment_tensions)), which node jitter biases low (7
+/// to 28 % on pinned catenaries); they are fitted only for a line without a body at its far end
+/// (zero otherwise), whose end tension is that body's pull.
 fn report_tensions(
     line: &mut Line,
     kinds: &[NodeKind],
