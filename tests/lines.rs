@@ -669,41 +669,38 @@ fn csm_bending_stiffness_goes_with_alpha_over_dt_squared() {
     assert!(failures.is_empty(), "{failures:#?}");
 }
 
+/// XPBD on `line-catenary` at 60 Hz (40 s, the last 10 s averaged) per sweeps and sub-steps:
+/// the sag errors and largest strains quoted at `XpbdParams::default`. At equal constraint
+/// visits (20 x 1 against 1 x 20) sub-steps carry the line's weight far better.
 #[test]
-#[ignore]
-fn xpbd_iteration_sweep() {
-    let reference = Catenary::solve(20.0, 0.0, 20.4, 0.0015 * 9.81);
-    for (it, sub) in [
-        (20usize, 1usize),
-        (2, 10),
-        (1, 20),
-        (4, 25),
-        (1, 100),
-        (1, 150),
-        (1, 200),
+fn xpbd_sag_error_over_sweeps_and_substeps() {
+    let reference = Catenary::solve(20.0, 0.0, 20.4, 0.0015 * GRAVITY_M_S2 as f64);
+    let mut failures = Vec::new();
+    // (sweeps per sub-step, sub-steps, quoted sag error %, quoted largest strain %)
+    for (iterations, substeps, sag_quote, strain_quote) in [
+        (20usize, 1usize, "+205", "37"),
+        (1, 20, "+34", "1.7"),
+        (4, 25, "+7.5", "0.66"),
+        (1, 100, "+2.0", "0.09"),
+        (1, 150, "+0.9", "0.04"),
     ] {
         let (line, wind, hand) = catenary_line(20.0, 20.4, LineMethod::Xpbd, |p| {
-            p.xpbd.iterations = it;
-            p.xpbd.substeps = sub;
+            p.xpbd.iterations = iterations;
+            p.xpbd.substeps = substeps;
         });
         let r = run_catenary(line, &wind, hand, 20.0, 1.0 / 60.0, 40.0);
-        println!("xpbd it {it} sub {sub}: catenary sag err {:+.2} % hand T {:.4} end T {:.4} ref {:.4} strain {:.3}%", 100.0 * (r.sag_m / reference.sag_mid_m() - 1.0), r.tension_hand_n, r.tension_end_n, reference.tension_first_n(), 100.0 * r.max_strain);
-        let sc = scene("line-hanging-mass.toml");
-        let (mut line, wind, hand) = line_of(&sc, LineMethod::Xpbd);
-        line.params.xpbd.iterations = it;
-        line.params.xpbd.substeps = sub;
-        let mut t = 0.0;
-        for k in 0..600 {
-            line.step(1.0 / 60.0, &env(&wind, 0.0), hand, &mut []);
-            if k >= 540 {
-                t += line.tension_hand_n / 60.0;
-            }
-        }
+        let err = sag_error_pct(&r, &reference);
+        let strain = 100.0 * r.max_strain as f64;
         println!(
-            "   hanging: hand T {t:.4} strain {:.3}%",
-            100.0 * line.max_strain()
+            "xpbd {substeps} sub-steps of {iterations} sweeps: sag error {err:+.4} % (quoted {sag_quote}), largest strain {strain:.4} % (quoted {strain_quote})"
         );
+        if !r.finite || !matches_quote(err, sag_quote) || !matches_quote(strain, strain_quote) {
+            failures.push(format!(
+                "{substeps} x {iterations}: sag error {err} % (quoted {sag_quote}), strain {strain} % (quoted {strain_quote})"
+            ));
+        }
     }
+    assert!(failures.is_empty(), "{failures:#?}");
 }
 
 /// A tail (eq. 6.1) at 60 Hz: in still air it hangs straight down and pulls the kite by its

@@ -102,10 +102,12 @@ pub struct XpbdParams {
 
 impl Default for XpbdParams {
     fn default() -> Self {
-        // One sweep per sub-step and many sub-steps (Macklin et al. 2019): on the 20 m, 204-segment
-        // catenary at 60 Hz (`xpbd_iteration_sweep` in tests/lines.rs) 25 sub-steps of 4 sweeps
-        // sag +7.5 % (the unconverged sweeps leave the line 0.66 % long), 100 of 1 +2.0 %, 150 of 1
-        // +0.9 % for 1.5 times the constraint visits of 25 x 4.
+        // One sweep per sub-step and many sub-steps (Macklin et al. 2019). Sag error (largest
+        // strain) on the 20 m, 204-segment catenary at 60 Hz, asserted by
+        // `xpbd_sag_error_over_sweeps_and_substeps` in tests/lines.rs: at 20 sweeps per step,
+        // 20 in one step +205 % (37 %), 20 sub-steps of 1 +34 % (1.7 %); 25 sub-steps of 4 sweeps
+        // +7.5 % (0.66 %: unconverged sweeps leave segments long), 100 of 1 +2.0 % (0.09 %),
+        // 150 of 1 +0.9 % (0.04 %) for 1.5 times the constraint visits of 25 x 4.
         Self {
             iterations: 1,
             substeps: 150,

@@ -34,8 +34,9 @@ fn node_inv_masses(line: &Line, links: &[BodyLink]) -> Vec<f32> {
 ///
 /// The sub-steps run in f64. A sub-step of 1/6000 s moves a node at rest by h^2 g = 2.7e-7 m,
 /// below half an f32 ulp at 10 m (4.8e-7 m): in f32 the move rounds away, the velocity read back
-/// from the positions is zero, and gravity is lost. Measured on the 20 m catenary at 100
-/// sub-steps of one sweep: in f32 the line rose above its chord (sag -126 %), in f64 it hangs.
+/// from the positions is zero, and gravity is lost: on the 20 m catenary at 100 sub-steps of one
+/// sweep the line rose above its chord when the sub-steps ran in f32; in f64 it hangs with a sag
+/// error of +2.0 % (`xpbd_sag_error_over_sweeps_and_substeps` in tests/lines.rs).
 pub fn step(line: &mut Line, dt: f32, env: &LineEnv, hand: Vec3, links: &mut [BodyLink]) {
     let n = line.positions.len();
     let forces = external_forces(line, env);
