@@ -2,9 +2,11 @@
 //! flying tension, the explicit baseline's stability limit, reeling. Line-only scenes from
 //! `server/scenes/line-*.toml`, stepped through `Line` directly.
 //!
+//! The figures the line's docs quote (`server/src/sim/line/csm.rs`, `XpbdParams::default`) are
+//! asserted here, each within one unit of its last quoted digit (`matches_quote`).
 //! `cargo test --release --test lines -- --nocapture` prints the measured figures;
-//! `cargo test --release --test lines -- --ignored --nocapture` adds the sweep over geometries,
-//! methods and time steps quoted in `docs/RESULTS.md`.
+//! `cargo test --release --test lines -- --ignored --nocapture` adds two tools that only print
+//! (every method over the catenary grid, and the wall time of a step), quoted nowhere.
 
 // `!(x < bound)` is meant: a NaN must fail the check.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
@@ -763,7 +765,9 @@ fn tail_hangs_by_its_weight_and_streams_in_wind() {
     }
 }
 
-/// Speed figure (printed, not asserted): CSM steps of a 100-segment line under a kite pull.
+/// A tool, not a claim: wall time per step of a 100-segment line under a kite pull, for CSM with
+/// either strain limiting and for XPBD. Quoted nowhere (a test judges physics, not the clock;
+/// cost figures come from `kitefest bench`).
 #[test]
 #[ignore]
 fn csm_step_cost() {
