@@ -257,6 +257,7 @@ impl Scene {
             ));
         }
         self.validate_wind(&c)?;
+        self.validate_sph(&c)?;
         for (i, l) in self.lines.iter().enumerate() {
             self.validate_line(&c, i, l)?;
         }
@@ -268,6 +269,12 @@ impl Scene {
 
     fn validate_wind(&self, c: &Check) -> Result<(), SceneError> {
         c.range("wind.speed_m_s".into(), self.wind.speed_m_s, 0.0, 40.0)?;
+        c.range(
+            "wind.direction_deg".into(),
+            self.wind.direction_deg,
+            -360.0,
+            360.0,
+        )?;
         c.positive(
             "wind.reference_height_m".into(),
             self.wind.reference_height_m,
@@ -321,9 +328,106 @@ impl Scene {
         if let KiteEnd::Spring { k_n_per_m } = l.kite_end {
             c.positive(f("kite_end.k_n_per_m"), k_n_per_m)?;
         }
+        match l.end {
+            LineEnd::Free => {}
+            LineEnd::Fixed { position } => {
+                if !position.iter().all(|x| x.is_finite()) {
+                    return Err(c.bad(f("end.position"), "not finite".into()));
+                }
+            }
+            LineEnd::Mass { mass_kg } => c.range(f("end.mass_kg"), mass_kg, 1e-6, 1000.0)?,
+        }
         c.range(f("csm.alpha"), l.csm.alpha, 0.0, 1.0)?;
         c.range(f("csm.beta"), l.csm.beta, 0.0, 1.0)?;
-        c.count(f("xpbd.iterations"), l.xpbd.iterations, 1, 1000)
+        // a chain region spans 2 w + 1 nodes: it needs one neighbour on each side at least
+        c.count(f("csm.half_width"), l.csm.half_width, 1, 50)?;
+        c.range(f("csm.max_strain"), l.csm.max_strain, 0.0, 1.0)?;
+        c.count(f("xpbd.iterations"), l.xpbd.iterations, 1, 1000)?;
+        // sub-steps multiply the line's cost: 1000 of 100 segments is some 0.1 s a step
+        c.count(f("xpbd.substeps"), l.xpbd.substeps, 1, 1000)?;
+        c.range(
+            f("xpbd.compliance_m_per_n"),
+            l.xpbd.compliance_m_per_n,
+            0.0,
+            1.0,
+        )?;
+        c.positive(f("mass_spring.k_n_per_m"), l.mass_spring.k_n_per_m)?;
+        c.range(
+            f("mass_spring.damping_n_s_per_m"),
+            l.mass_spring.damping_n_s_per_m,
+            0.0,
+            1e4,
+        )
+    }
+
+    /// The SPH wind's preset, checked whether or not a kite uses it (a room may switch a kite
+    /// to SPH later). Bounds on what multiplies cost: particles, sub-steps, the emitter's layer.
+    fn validate_sph(&self, c: &Check) -> Result<(), SceneError> {
+        let p = &self.sph;
+        c.count("sph.max_particles".into(), p.max_particles, 1, 200_000)?;
+        c.range("sph.spacing_m".into(), p.spacing_m, 0.01, 1.0)?;
+        c.range(
+            "sph.support_over_spacing".into(),
+            p.support_over_spacing,
+            1.0,
+            4.0,
+        )?;
+        c.positive("sph.air_density_kg_m3".into(), p.air_density_kg_m3)?;
+        c.range("sph.sound_speed_m_s".into(), p.sound_speed_m_s, 0.1, 1000.0)?;
+        c.range("sph.exponent".into(), p.exponent, 1.0, 7.0)?;
+        c.range("sph.viscosity".into(), p.viscosity, 0.0, 10.0)?;
+        c.range(
+            "sph.artificial_viscosity".into(),
+            p.artificial_viscosity,
+            0.0,
+            10.0,
+        )?;
+        c.range("sph.sensor_friction".into(), p.sensor_friction, 0.0, 10.0)?;
+        c.range(
+            "sph.friction_sound_speed_m_s".into(),
+            p.friction_sound_speed_m_s,
+            0.0,
+            1000.0,
+        )?;
+        c.range("sph.cfl".into(), p.cfl, 1e-3, 1.0)?;
+        c.range("sph.flow_courant".into(), p.flow_courant, 1e-3, 1.0)?;
+        c.count("sph.max_substeps".into(), p.max_substeps as usize, 1, 256)?;
+        c.range("sph.emitter_side_m".into(), p.emitter_side_m, 0.05, 20.0)?;
+        c.range(
+            "sph.emitter_upstream_m".into(),
+            p.emitter_upstream_m,
+            0.0,
+            50.0,
+        )?;
+        c.range("sph.inflow_buffer_m".into(), p.inflow_buffer_m, 0.0, 10.0)?;
+        c.range(
+            "sph.region_downstream_m".into(),
+            p.region_downstream_m,
+            0.1,
+            200.0,
+        )?;
+        c.range(
+            "sph.active_downstream_m".into(),
+            p.active_downstream_m,
+            0.0,
+            200.0,
+        )?;
+        c.range("sph.region_margin_m".into(), p.region_margin_m, 0.0, 20.0)?;
+        c.range("sph.jitter".into(), p.jitter, 0.0, 0.5)?;
+        // one emitted layer must leave room for the stream: at 1 mm spacing a 1.6 m square is
+        // 2.6 M particles a layer, and a 30 000-particle wind would emit nothing
+        let per_layer = (p.emitter_side_m / p.spacing_m).ceil().powi(2);
+        if per_layer > 0.25 * p.max_particles as f32 {
+            return Err(c.bad(
+                "sph.spacing_m".into(),
+                format!(
+                    "the {} m emitter square needs {per_layer} particles a layer at {} m, \
+                     more than a quarter of sph.max_particles ({})",
+                    p.emitter_side_m, p.spacing_m, p.max_particles
+                ),
+            ));
+        }
+        Ok(())
     }
 
     fn validate_kite(&self, c: &Check, i: usize, k: &KiteSpec) -> Result<(), SceneError> {
