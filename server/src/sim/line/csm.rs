@@ -212,15 +212,20 @@ fn step_in(
     }
 
     // 5. velocities and tensions
-    for i in 0..n {
-        line.velocities[i] = inv_dt * (line.positions[i] - x_old[i]);
+    for ((v, x), x0) in line
+        .velocities
+        .iter_mut()
+        .zip(&line.positions)
+        .zip(&x_old[..n])
+    {
+        *v = inv_dt * (*x - *x0);
     }
     for (k, l) in links.iter_mut().enumerate() {
         if spring_end.map(|(ks, _)| ks) != Some(k) {
             l.tension_n = l.positional_impulse.length() / (dt * dt);
         }
     }
-    report_tensions(line, kinds, links, v_old, &forces, dt, tensions);
+    report_tensions(line, kinds, links, v_old, forces, dt, tensions);
 }
 
 /// Hand and end tensions from the motion of the line. The hand holds everything the line's

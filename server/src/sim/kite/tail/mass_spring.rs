@@ -139,8 +139,8 @@ impl Tail {
             }
             // the kite feels the first segment's pull and the half of its drag lumped there
             force_sum += f[0];
-            for i in 1..n {
-                self.velocities[i] += h * f[i] / m;
+            for (v, fi) in self.velocities[1..n].iter_mut().zip(&f[1..n]) {
+                *v += h * *fi / m;
             }
             // eq. 6.1's damping k_d along each taut segment, implicit (backward Euler on the
             // pair's relative velocity): exact decay instead of a 220-sub-step explicit limit

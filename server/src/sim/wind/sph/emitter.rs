@@ -109,6 +109,8 @@ impl SphWind {
                     gone[i] = true;
                 }
                 let mut kept = 0;
+                // compacts three parallel arrays in place, reading at r and writing at kept
+                #[allow(clippy::needless_range_loop)]
                 for r in 0..w {
                     if !gone[r] {
                         self.positions[kept] = self.positions[r];

@@ -217,6 +217,8 @@ impl Problem<'_> {
         // move stretches the last segment by some per cent) and such a stiff line barely bends
         // within the step; near it mu swings with C's residue. (Any positive stiffness keeps
         // the step a descent direction; the line search does the rest.)
+        // several parallel arrays by segment index
+        #[allow(clippy::needless_range_loop)]
         for s in 0..last {
             let mu = seg.pull[s];
             w.blocks[s] = if mu > 0.0 {
@@ -239,6 +241,8 @@ impl Problem<'_> {
         let mut prev_inv = Sym3::default();
         let mut prev_rhs = DVec3::ZERO;
         let mut coupled_before = false;
+        // several parallel arrays by node index, and the neighbour's block
+        #[allow(clippy::needless_range_loop)]
         for i in 0..n {
             if self.kinematic[i] {
                 w.pivot_inv[i] = Sym3::default();
