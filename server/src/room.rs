@@ -435,62 +435,22 @@ impl<L: ClientLink> RoomCore<L> {
         }
         // One payload per distinct baseline; one message per (baseline, input echo): every
         // spectator on a baseline shares one buffer, pilots share the payload encoding.
-        let mut payloads: Vec<(Option<Tick>, Vec<u8>)> = Vec::new();
-        let mut frames: Vec<((Option<Tick>, u32), Bytes)> = Vec::new();
+        let mut cache = SnapshotCache::default();
         let mut gone = Vec::new();
         let mut queued_frames = 0usize;
         for c in &mut self.clients {
             let baseline = c
                 .acked
                 .and_then(|a| self.history.iter().find(|(t, _)| *t == a && a < self.tick));
-            let base_tick = baseline.map(|(t, _)| *t);
-            let key = (base_tick, c.seq_applied);
-            let frame = match frames.iter().find(|(k, _)| *k == key) {
-                Some((_, f)) => f.clone(),
-                None => {
-                    let payload = match payloads.iter().find(|(b, _)| *b == base_tick) {
-                        Some((_, p)) => p.clone(),
-                        None => {
-                            let p =
-                                snapshot_codec::encode(&target, baseline.map(|(_, q)| q.as_ref()));
-                            self.metrics.snapshot_encodings.inc();
-                            payloads.push((base_tick, p.clone()));
-                            p
-                        }
-                    };
-                    let msg = ServerMsg::Snapshot(Snapshot {
-                        tick: self.tick,
-                        baseline: base_tick.unwrap_or(self.tick),
-                        keyframe: base_tick.is_none(),
-                        ack_input: c.seq_applied,
-                        payload,
-                    });
-                    let f = Bytes::from(encode_server(&msg));
-                    frames.push((key, f.clone()));
-                    f
-                }
-            };
-            let sent = if c.link.free_slots() <= limits.event_reserve_frames {
-                Err(LinkError::Full)
-            } else {
-                c.link.try_send(frame)
-            };
-            match sent {
-                Ok(()) => {
-                    c.dropped_in_row = 0;
-                    self.metrics.snapshots_queued.inc();
-                }
-                Err(LinkError::Full) => {
-                    c.dropped_in_row += 1;
-                    self.metrics.snapshots_dropped.inc();
-                    if c.dropped_in_row > limits.max_dropped_in_row {
-                        let why = format!("{} snapshots in a row not read", c.dropped_in_row);
-                        c.link.kick(ErrorCode::TooSlow, why);
-                        self.metrics.clients_dropped_slow.inc();
-                        gone.push(c.id);
-                    }
-                }
-                Err(LinkError::Closed) => gone.push(c.id),
+            let frame = cache.frame(
+                self.tick,
+                &target,
+                baseline.map(|(t, q)| (*t, q.as_ref())),
+                c.seq_applied,
+                &self.metrics,
+            );
+            if !queue_snapshot(c, frame, limits, &self.metrics) {
+                gone.push(c.id);
             }
             queued_frames += limits.send_queue_frames.saturating_sub(c.link.free_slots());
         }
@@ -614,4 +574,85 @@ impl<L: ClientLink> RoomCore<L> {
 /// Compares passcodes in time independent of where they differ.
 fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
     a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}
+
+/// The snapshot messages of one tick: one payload per distinct baseline, one message per
+/// (baseline, input echo), each encoded once and shared by every client that needs it.
+#[derive(Default)]
+struct SnapshotCache {
+    payloads: Vec<(Option<Tick>, Vec<u8>)>,
+    frames: Vec<((Option<Tick>, u32), Bytes)>,
+}
+
+impl SnapshotCache {
+    /// The message for a client on `baseline` (none: a keyframe) whose last applied input is
+    /// `ack_input`, encoded on first use.
+    fn frame(
+        &mut self,
+        tick: Tick,
+        target: &QuantState,
+        baseline: Option<(Tick, &QuantState)>,
+        ack_input: u32,
+        metrics: &RoomMetrics,
+    ) -> Bytes {
+        let base_tick = baseline.map(|(t, _)| t);
+        let key = (base_tick, ack_input);
+        if let Some((_, f)) = self.frames.iter().find(|(k, _)| *k == key) {
+            return f.clone();
+        }
+        let payload = match self.payloads.iter().find(|(b, _)| *b == base_tick) {
+            Some((_, p)) => p.clone(),
+            None => {
+                let p = snapshot_codec::encode(target, baseline.map(|(_, q)| q));
+                metrics.snapshot_encodings.inc();
+                self.payloads.push((base_tick, p.clone()));
+                p
+            }
+        };
+        let msg = ServerMsg::Snapshot(Snapshot {
+            tick,
+            baseline: base_tick.unwrap_or(tick),
+            keyframe: base_tick.is_none(),
+            ack_input,
+            payload,
+        });
+        let f = Bytes::from(encode_server(&msg));
+        self.frames.push((key, f.clone()));
+        f
+    }
+}
+
+/// Queues a snapshot for a client, keeping `event_reserve_frames` of its queue for events; a
+/// client that has not read `max_dropped_in_row` snapshots is kicked as too slow. Returns
+/// whether the client stays.
+fn queue_snapshot<L: ClientLink>(
+    c: &mut Client<L>,
+    frame: Bytes,
+    limits: &Limits,
+    metrics: &RoomMetrics,
+) -> bool {
+    let sent = if c.link.free_slots() <= limits.event_reserve_frames {
+        Err(LinkError::Full)
+    } else {
+        c.link.try_send(frame)
+    };
+    match sent {
+        Ok(()) => {
+            c.dropped_in_row = 0;
+            metrics.snapshots_queued.inc();
+            true
+        }
+        Err(LinkError::Full) => {
+            c.dropped_in_row += 1;
+            metrics.snapshots_dropped.inc();
+            if c.dropped_in_row > limits.max_dropped_in_row {
+                let why = format!("{} snapshots in a row not read", c.dropped_in_row);
+                c.link.kick(ErrorCode::TooSlow, why);
+                metrics.clients_dropped_slow.inc();
+                return false;
+            }
+            true
+        }
+        Err(LinkError::Closed) => false,
+    }
 }
