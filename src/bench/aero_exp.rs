@@ -630,7 +630,7 @@ pub fn chart_section(ctx: &ChartCtx) -> anyhow::Result<String> {
          wind, both over 0.5 rho v^2 A with rho = 1.21 kg/m^3. Reference: the wind-tunnel data of \
          `server/data/flat_plate_ar1_windtunnel.csv` (Pelletier & Mueller 2000 for 0 to 28 degrees; CD = 1.17 at 90 \
          degrees). SPH: the wind of the SPH work, its preset (the thesis' emitter and table 7.3's viscosity, with the \
-         particle mass matched to air; see `server/src/sim/sph.rs`), run {:.1} s at 1/60 s and the force averaged from \
+         particle mass matched to air; see `server/src/sim/wind/sph/params.rs`), run {:.1} s at 1/60 s and the force averaged from \
          {:.1} s. Each point alone: `kitefest bench aero --aspect-ratio 1 --alpha 15 --aero sph --json`. \
          Data: `results/aero_plate.csv`.\n\n![CL and CD](results/aero_cl_cd.png)\n\n",
         run.sim_s, run.average_from_s

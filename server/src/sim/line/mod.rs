@@ -75,7 +75,7 @@ impl Default for CsmParams {
     }
 }
 
-/// The strain-limiting stage of Chain Shape Matching (see `string_csm`).
+/// The strain-limiting stage of Chain Shape Matching (see [`csm`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum StrainLimiting {
