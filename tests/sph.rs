@@ -256,7 +256,7 @@ fn simd_and_scalar_pair_loops_agree() {
     let ambient = wind8();
     let run = |isa: PairIsa| {
         let mut wind = SphWind::new(SphParams::thesis(), 3);
-        wind.isa = isa;
+        wind.set_isa(isa);
         wind.set_focus(&[centre]);
         let mut sensors = SensorSet::new();
         let (mut rho, mut speed) = (Vec::new(), Vec::new());
@@ -273,9 +273,9 @@ fn simd_and_scalar_pair_loops_agree() {
         }
         (rho, speed, sensors.total_force(), wind.rest_density())
     };
-    let isa = PairIsa::detect();
+    let isa = PairIsa::best();
     let (rho_a, speed_a, f_a, rho0) = run(isa);
-    let (rho_b, speed_b, f_b, _) = run(PairIsa::Scalar);
+    let (rho_b, speed_b, f_b, _) = run(PairIsa::SCALAR);
     assert_eq!(rho_a.len(), rho_b.len(), "particle counts differ");
     let max_drho = rho_a
         .iter()

@@ -10,7 +10,7 @@ use std::time::Instant;
 use glam::Vec3;
 use kitefest_server::sim::wind::ambient::{AmbientWind, WindParams};
 use kitefest_server::sim::wind::sph::akinci::SensorSet;
-use kitefest_server::sim::wind::sph::pairs::PairIsa;
+use kitefest_server::sim::wind::sph::pairs::{self, IsaUnavailable, PairIsa};
 use kitefest_server::sim::wind::sph::{SphParams, SphWind};
 use serde_json::json;
 
@@ -61,12 +61,12 @@ pub enum Isa {
 }
 
 impl Isa {
-    fn pair_isa(self) -> PairIsa {
+    fn pair_isa(self) -> Result<PairIsa, IsaUnavailable> {
         match self {
-            Isa::Auto => PairIsa::detect(),
-            Isa::Scalar => PairIsa::Scalar,
-            Isa::Avx2 => PairIsa::Avx2,
-            Isa::Avx512 => PairIsa::Avx512,
+            Isa::Auto => Ok(PairIsa::best()),
+            Isa::Scalar => PairIsa::new(pairs::Isa::Scalar),
+            Isa::Avx2 => PairIsa::new(pairs::Isa::Avx2),
+            Isa::Avx512 => PairIsa::new(pairs::Isa::Avx512),
         }
     }
 }
@@ -122,7 +122,7 @@ fn measure(a: &SphBlockArgs, particles: usize) -> Measured {
     };
     let mut fluid = SphWind::new(params, 1);
     fluid.open = false;
-    fluid.isa = a.isa.pair_isa();
+    fluid.set_isa(a.isa.pair_isa().expect("--isa checked in run"));
     fluid.gravity = Vec3::new(0.0, -9.81, 0.0);
     fluid.fixed_substeps = Some(1);
     let mut block = Vec::with_capacity(nx * ny * nz);
@@ -214,13 +214,11 @@ pub fn run(a: SphBlockArgs) -> anyhow::Result<()> {
         a.stiffness > 0.0 && a.exponent >= 1.0 && a.dt_s > 0.0,
         "--stiffness > 0, --exponent >= 1, --dt-s > 0"
     );
-    anyhow::ensure!(
-        a.isa.pair_isa().available(),
-        "--isa {:?}: this CPU lacks the instructions",
-        a.isa
-    );
+    let isa = a
+        .isa
+        .pair_isa()
+        .map_err(|e| anyhow::anyhow!("--isa: {e}"))?;
     let threads = rayon::current_num_threads();
-    let isa = a.isa.pair_isa();
     if a.scaling {
         let rows: Vec<Measured> = [5_000, 10_000, 20_000, 30_000, 50_000, 100_000]
             .iter()

@@ -15,7 +15,7 @@
 //!
 //! The preset and its match to air's magnitude: [`params`]; the emitter, the region and the far
 //! wake (thesis 7.2): `emitter`; the four passes of a sub-step: `passes`; their two pair loops,
-//! 8-wide with AVX2 and FMA where the CPU has them (chosen at run time, [`SphWind::isa`]):
+//! 8-wide with AVX2 and FMA where the CPU has them (chosen at run time, [`SphWind::set_isa`]):
 //! [`pairs`]. Where the time goes, `kitefest bench step` (SPH phase times) and
 //! `kitefest bench sph-block`.
 
@@ -112,9 +112,8 @@ pub struct SphWind {
     pub fixed_substeps: Option<u32>,
     /// When false, nothing is emitted or retired (a closed box of fluid).
     pub open: bool,
-    /// Instruction set of the pair loops ([`PairIsa::detect`] by default; `Scalar` forces the
-    /// portable path, whose results differ from the SIMD one by float rounding).
-    pub isa: PairIsa,
+    /// Instruction set of the pair loops ([`SphWind::set_isa`]).
+    isa: PairIsa,
     /// Particles: the SPH ones first (`..n_active`), then the far wake.
     positions: Vec<Vec3>,
     velocities: Vec<Vec3>,
@@ -181,7 +180,7 @@ impl SphWind {
             gravity: Vec3::ZERO,
             fixed_substeps: None,
             open: true,
-            isa: PairIsa::detect(),
+            isa: PairIsa::best(),
             positions: Vec::new(),
             velocities: Vec::new(),
             n_active: 0,
@@ -226,6 +225,17 @@ impl SphWind {
         w.rest_density = rest_density;
         w.mass_kg = mass_kg;
         w
+    }
+
+    /// Instruction set of the pair loops: [`PairIsa::best`] unless set.
+    pub fn isa(&self) -> PairIsa {
+        self.isa
+    }
+
+    /// Runs the pair loops with `isa` ([`PairIsa::SCALAR`] forces the portable path, whose
+    /// results differ from the SIMD one by float rounding: [`pairs`]).
+    pub fn set_isa(&mut self, isa: PairIsa) {
+        self.isa = isa;
     }
 
     /// Kite centres the emitter and the region follow, m.

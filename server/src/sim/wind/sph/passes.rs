@@ -28,7 +28,7 @@ impl SphWind {
         // rather than 25 rows of about 5, which would leave most of the 8 lanes idle and pay the
         // row lookup 25 times.
         let n = self.n_active;
-        let cell = if self.isa == PairIsa::Scalar {
+        let cell = if self.isa == PairIsa::SCALAR {
             0.5 * h
         } else {
             h

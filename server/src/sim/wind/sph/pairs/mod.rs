@@ -1,7 +1,7 @@
 //! The two pair loops of the SPH wind step (thesis 5.1): the candidate test with the density
 //! (eq. 5.4) and the pair forces (pressure 5.5 in its symmetric form, Monaghan's artificial
 //! viscosity, viscosity 5.6), each as a scalar loop and, on x86-64 with AVX2 and FMA, as an
-//! 8-wide loop chosen at run time ([`PairIsa::detect`]); with AVX-512F the candidate test runs
+//! 8-wide loop chosen at run time ([`PairIsa::best`]); with AVX-512F the candidate test runs
 //! 16 wide.
 //!
 //! After the counting sort the particle arrays are in cell order, so a stencil row of cells is a
@@ -14,8 +14,8 @@
 //! and the SIMD path's grid cells of h rather than h/2 order the particles differently), so their
 //! results differ by float rounding: after one step 8e-7 of rho_0 on a density and 5e-6 m/s on a
 //! speed, after 0.25 s 2e-4 of the plate's force (`tests/sph.rs`). Each path is deterministic, and
-//! the choice is made once per process (`SphWind::isa`), so 1 and 2 threads on one machine take
-//! the same path and give the same state bit for bit.
+//! the choice is fixed per wind (`SphWind::set_isa`, the widest path by default), so 1 and 2
+//! threads on one machine take the same path and give the same state bit for bit.
 
 use glam::Vec3;
 
@@ -32,9 +32,9 @@ pub(super) struct Packed {
     pub pt: f32,
 }
 
-/// Instruction set of the pair loops.
+/// An instruction set the pair loops are compiled for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum PairIsa {
+pub enum Isa {
     Scalar,
     /// AVX2 with FMA, 8 lanes of f32.
     Avx2,
@@ -42,17 +42,14 @@ pub enum PairIsa {
     Avx512,
 }
 
-impl PairIsa {
-    /// The widest path this CPU runs.
-    pub fn detect() -> Self {
-        #[cfg(target_arch = "x86_64")]
-        if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
-            if is_x86_feature_detected!("avx512f") {
-                return Self::Avx512;
-            }
-            return Self::Avx2;
+impl Isa {
+    /// The CPU features the loops of `self` need.
+    pub fn needs(self) -> &'static str {
+        match self {
+            Self::Scalar => "nothing",
+            Self::Avx2 => "AVX2 and FMA",
+            Self::Avx512 => "AVX2, FMA and AVX-512F",
         }
-        Self::Scalar
     }
 
     /// Whether this CPU runs `self`.
@@ -68,6 +65,60 @@ impl PairIsa {
         }
     }
 }
+
+/// The instruction set of the pair loops, one this CPU runs: [`PairIsa::new`] refuses any other,
+/// and the SIMD loops' `unsafe` calls rest on that. Prints (`{:?}`) as its [`Isa`].
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub struct PairIsa(Isa);
+
+impl PairIsa {
+    /// The portable loops, which every CPU runs.
+    pub const SCALAR: Self = Self(Isa::Scalar);
+
+    /// `isa`, if this CPU runs it.
+    pub fn new(isa: Isa) -> Result<Self, IsaUnavailable> {
+        if isa.available() {
+            Ok(Self(isa))
+        } else {
+            Err(IsaUnavailable(isa))
+        }
+    }
+
+    /// The widest path this CPU runs.
+    pub fn best() -> Self {
+        [Isa::Avx512, Isa::Avx2]
+            .into_iter()
+            .find_map(|isa| Self::new(isa).ok())
+            .unwrap_or(Self::SCALAR)
+    }
+
+    pub fn isa(self) -> Isa {
+        self.0
+    }
+}
+
+impl std::fmt::Debug for PairIsa {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.0.fmt(f)
+    }
+}
+
+/// [`PairIsa::new`] of an instruction set this CPU lacks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct IsaUnavailable(pub Isa);
+
+impl std::fmt::Display for IsaUnavailable {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "the {:?} pair loops need {}, which this CPU lacks",
+            self.0,
+            self.0.needs()
+        )
+    }
+}
+
+impl std::error::Error for IsaUnavailable {}
 
 /// Constants of the pair forces: support h (m), the Spiky-gradient and viscosity-Laplacian
 /// constants, particle mass (kg), 2 alpha h c of the artificial viscosity and its 0.01 h^2.
@@ -152,15 +203,16 @@ pub(super) fn neighbours(
     len: &mut usize,
     cache: &mut RangeCache,
 ) -> f32 {
-    match isa {
+    match isa.0 {
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: `Avx2` is only chosen when the CPU has AVX2 and FMA (`PairIsa::detect`); the
-        // coordinates hold every particle of `grid` plus `PAD` entries.
-        PairIsa::Avx2 => unsafe { avx2::neighbours(grid, stencil, c, xi, h2, nbr, len, cache) },
+        // SAFETY: a `PairIsa` of `Avx2` exists only where the CPU has AVX2 and FMA
+        // (`PairIsa::new`); the coordinates hold every particle of `grid` plus `PAD` entries
+        // (asserted in `avx2::neighbours`).
+        Isa::Avx2 => unsafe { avx2::neighbours(grid, stencil, c, xi, h2, nbr, len, cache) },
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: `Avx512` is only chosen when the CPU has AVX-512F (`PairIsa::detect`, or a
-        // caller that checked `available`); loads are masked to the ranges.
-        PairIsa::Avx512 => unsafe { avx512::neighbours(grid, stencil, c, xi, h2, nbr, len, cache) },
+        // SAFETY: a `PairIsa` of `Avx512` exists only where the CPU has AVX2, FMA and AVX-512F
+        // (`PairIsa::new`); loads are masked to the ranges.
+        Isa::Avx512 => unsafe { avx512::neighbours(grid, stencil, c, xi, h2, nbr, len, cache) },
         _ => {
             let _ = cache;
             let mut sum_w = 0.0f32;
@@ -197,11 +249,12 @@ pub(super) fn pair_forces(
     list: &[u32],
     k: &PairConsts,
 ) -> (Vec3, Vec3, f32) {
-    match isa {
+    match isa.0 {
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: `Avx2` is only chosen when the CPU has AVX2 and FMA (`PairIsa::detect`); the
-        // loads stay in `pk` (`avx2::pair_forces` clamps the ids, and `i` is bounds-checked).
-        PairIsa::Avx2 | PairIsa::Avx512 => unsafe { avx2::pair_forces(pk, i, list, k) },
+        // SAFETY: a `PairIsa` of `Avx2` or `Avx512` exists only where the CPU has AVX2 and FMA
+        // (`PairIsa::new`); the loads stay in `pk` (`avx2::pair_forces` clamps the ids, and `i` is
+        // bounds-checked).
+        Isa::Avx2 | Isa::Avx512 => unsafe { avx2::pair_forces(pk, i, list, k) },
         _ => pair_forces_scalar(pk, i, list, k),
     }
 }
@@ -243,3 +296,27 @@ mod avx2;
 
 #[cfg(target_arch = "x86_64")]
 mod avx512;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_what_the_cpu_runs_is_chosen() {
+        for isa in [Isa::Scalar, Isa::Avx2, Isa::Avx512] {
+            match PairIsa::new(isa) {
+                Ok(p) => assert!(isa.available() && p.isa() == isa),
+                Err(e) => {
+                    assert!(!isa.available() && e == IsaUnavailable(isa));
+                    assert!(e.to_string().contains(isa.needs()), "{e}");
+                }
+            }
+        }
+        let best = PairIsa::best();
+        let widest = [Isa::Avx512, Isa::Avx2, Isa::Scalar]
+            .into_iter()
+            .find(|isa| isa.available());
+        assert_eq!(Some(best.isa()), widest);
+        assert_eq!(format!("{best:?}"), format!("{:?}", best.isa()));
+    }
+}
