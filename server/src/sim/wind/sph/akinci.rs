@@ -216,6 +216,7 @@ impl Coupling {
     /// 5.19). `r = x_i - x_k`, `v_rel = v_i - v_k`, `n` the sensor's unit normal, `psi = rho_0
     /// V_k`, `pressure_term = p_i / rho_i^2`, `m_i` the wind particle's mass.
     #[inline(always)]
+    // Nine quantities of one pair, each computed at the call: a struct would be filled to be emptied.
     #[allow(clippy::too_many_arguments)]
     pub fn force_on_wind(
         &self,

@@ -16,7 +16,7 @@ use rayon::prelude::*;
 
 use super::akinci::{crossing, Coupling, SensorSet};
 use super::grid::Stencil;
-use super::pairs::{neighbours, pair_forces, Packed, PairConsts, PairIsa};
+use super::pairs::{pair_forces, Candidates, Packed, PairConsts, PairIsa};
 use super::{Chunk, SphWind, StepStats, CHUNK};
 
 impl SphWind {
@@ -107,6 +107,14 @@ impl SphWind {
             self.sensor_stencil = Some((sgrid.cell_m, Stencil::new(k.h_m, sgrid.cell_m)));
         }
         let sensor_stencil = &self.sensor_stencil.as_ref().expect("stencil just built").1;
+        let cand = Candidates {
+            isa,
+            grid,
+            stencil,
+            coords,
+            pos,
+            h2,
+        };
         self.chunks[..n_chunks]
             .par_iter_mut()
             .zip(self.densities[..n].par_chunks_mut(CHUNK))
@@ -124,18 +132,7 @@ impl SphWind {
                     let xi = pos[lo + li];
                     ch.nbr_start.push(len as u32);
                     // Sum of (h^2 - r^2)^3 over the particles within h (5.4; itself included).
-                    let sum_w = neighbours(
-                        isa,
-                        grid,
-                        stencil,
-                        coords,
-                        pos,
-                        xi,
-                        h2,
-                        &mut ch.nbr,
-                        &mut len,
-                        &mut ch.ranges,
-                    );
+                    let sum_w = cand.neighbours(xi, &mut ch.nbr, &mut len, &mut ch.ranges);
                     ch.sen_start.push(ch.sen.len() as u32);
                     let sen = &mut ch.sen;
                     let mut sum_s = 0.0;

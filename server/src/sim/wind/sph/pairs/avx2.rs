@@ -1,6 +1,6 @@
 //! The AVX2/FMA pair loops (8 lanes): the candidate test with the density and the pair forces.
 
-use super::{Coords, NeighbourGrid, Packed, PairConsts, RangeCache, Stencil, PAD};
+use super::{Candidates, Packed, PairConsts, RangeCache, PAD};
 use core::arch::x86_64::*;
 use glam::Vec3;
 
@@ -39,22 +39,19 @@ unsafe fn hmax(v: __m256) -> f32 {
 }
 
 #[target_feature(enable = "avx2,fma")]
-#[allow(clippy::too_many_arguments)]
 pub unsafe fn neighbours(
-    grid: &NeighbourGrid,
-    stencil: &Stencil,
-    c: &Coords,
+    cand: &Candidates,
     xi: Vec3,
-    h2: f32,
     nbr: &mut Vec<u32>,
     len: &mut usize,
     cache: &mut RangeCache,
 ) -> f32 {
+    let (grid, c, h2) = (cand.grid, cand.coords, cand.h2);
     assert!(
         c.x.len() >= grid.len() + PAD && c.y.len() == c.x.len() && c.z.len() == c.x.len(),
         "coordinates must cover the grid's particles and the padding"
     );
-    let ranges = cache.ranges_for(grid, stencil, xi);
+    let ranges = cache.ranges_for(grid, cand.stencil, xi);
     let (px, py, pz) = (c.x.as_ptr(), c.y.as_ptr(), c.z.as_ptr());
     let (xx, xy, xz) = (
         _mm256_set1_ps(xi.x),

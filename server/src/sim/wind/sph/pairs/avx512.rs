@@ -1,28 +1,25 @@
 //! The AVX-512F candidate test (16 lanes, masked loads, a native compress).
 
-use super::{Coords, NeighbourGrid, RangeCache, Stencil};
+use super::{Candidates, RangeCache};
 use core::arch::x86_64::*;
 use glam::Vec3;
 
 /// As `avx2::neighbours`, 16 candidates at a time: a row of cells of h holds about 24, two
 /// passes rather than three.
 #[target_feature(enable = "avx512f")]
-#[allow(clippy::too_many_arguments)]
 pub unsafe fn neighbours(
-    grid: &NeighbourGrid,
-    stencil: &Stencil,
-    c: &Coords,
+    cand: &Candidates,
     xi: Vec3,
-    h2: f32,
     nbr: &mut Vec<u32>,
     len: &mut usize,
     cache: &mut RangeCache,
 ) -> f32 {
+    let (grid, c, h2) = (cand.grid, cand.coords, cand.h2);
     assert!(
         c.x.len() >= grid.len() && c.y.len() == c.x.len() && c.z.len() == c.x.len(),
         "coordinates must cover the grid's particles"
     );
-    let ranges = cache.ranges_for(grid, stencil, xi);
+    let ranges = cache.ranges_for(grid, cand.stencil, xi);
     let (px, py, pz) = (c.x.as_ptr(), c.y.as_ptr(), c.z.as_ptr());
     let (xx, xy, xz) = (
         _mm512_set1_ps(xi.x),

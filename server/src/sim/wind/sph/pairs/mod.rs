@@ -5,10 +5,10 @@
 //! 16 wide.
 //!
 //! After the counting sort the particle arrays are in cell order, so a stencil row of cells is a
-//! contiguous run of particles: [`neighbours`] tests eight of them per instruction from the
-//! struct-of-arrays coordinates and appends those within h to the neighbour list (a compress by a
-//! permutation table). [`pair_forces`] loads eight neighbours' 32-byte [`Packed`] records and
-//! transposes them into eight lanes of position, density, velocity and p / rho^2.
+//! contiguous run of particles: [`Candidates::neighbours`] tests eight of them per instruction
+//! from the struct-of-arrays coordinates and appends those within h to the neighbour list (a
+//! compress by a permutation table). [`pair_forces`] loads eight neighbours' 32-byte [`Packed`]
+//! records and transposes them into eight lanes of position, density, velocity and p / rho^2.
 //!
 //! The SIMD and scalar paths sum in different orders (eight partial sums, fused multiply-adds,
 //! and the SIMD path's grid cells of h rather than h/2 order the particles differently), so their
@@ -186,55 +186,68 @@ impl Coords {
     }
 }
 
-/// Appends to `nbr` (from `*len`) every particle within h of `xi` among the cells `stencil`
-/// reaches (the particle itself included), and returns the sum of (h^2 - r^2)^3 over them (eq.
-/// 5.4 without its constant). `grid` must index the particles in the order of `pos` and `c`.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-pub(super) fn neighbours(
-    isa: PairIsa,
-    grid: &NeighbourGrid,
-    stencil: &Stencil,
-    c: &Coords,
-    pos: &[Vec3],
-    xi: Vec3,
-    h2: f32,
-    nbr: &mut Vec<u32>,
-    len: &mut usize,
-    cache: &mut RangeCache,
-) -> f32 {
-    match isa.0 {
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: a `PairIsa` of `Avx2` exists only where the CPU has AVX2 and FMA
-        // (`PairIsa::new`); the coordinates hold every particle of `grid` plus `PAD` entries
-        // (asserted in `avx2::neighbours`).
-        Isa::Avx2 => unsafe { avx2::neighbours(grid, stencil, c, xi, h2, nbr, len, cache) },
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: a `PairIsa` of `Avx512` exists only where the CPU has AVX2, FMA and AVX-512F
-        // (`PairIsa::new`); loads are masked to the ranges.
-        Isa::Avx512 => unsafe { avx512::neighbours(grid, stencil, c, xi, h2, nbr, len, cache) },
-        _ => {
-            let _ = cache;
-            let mut sum_w = 0.0f32;
-            let mut n = *len;
-            grid.for_each_range_stencil(xi, stencil, |s, e| {
-                if nbr.len() < n + (e - s) {
-                    nbr.resize(n + (e - s) + 1024, 0);
-                }
-                // Branch-free: every candidate is stored, and the fill `n` advances only past
-                // those within h.
-                for (j, xj) in (s..e).zip(&pos[s..e]) {
-                    let r2 = (xi - *xj).length_squared();
-                    nbr[n] = j as u32;
-                    n += (r2 < h2) as usize;
-                    let q = h2 - r2;
-                    let q = if q > 0.0 { q } else { 0.0 };
-                    sum_w += q * q * q;
-                }
-            });
-            *len = n;
-            sum_w
+/// What the candidate test reads, the same for every particle of one search pass: the grid over
+/// the particles (in cell order) and the stencil of the kernel support on its cells, the
+/// particles' positions (`pos`, and `coords` for the SIMD loops), h^2 and the loops to run.
+#[derive(Clone, Copy)]
+pub(super) struct Candidates<'a> {
+    pub isa: PairIsa,
+    pub grid: &'a NeighbourGrid,
+    pub stencil: &'a Stencil,
+    pub coords: &'a Coords,
+    pub pos: &'a [Vec3],
+    pub h2: f32,
+}
+
+impl Candidates<'_> {
+    /// Appends to `nbr` (from `*len`) every particle within h of `xi` among the cells the stencil
+    /// reaches (the particle itself included), and returns the sum of (h^2 - r^2)^3 over them
+    /// (eq. 5.4 without its constant). `grid` must index the particles in the order of `pos` and
+    /// `coords`.
+    #[inline(always)]
+    pub fn neighbours(
+        &self,
+        xi: Vec3,
+        nbr: &mut Vec<u32>,
+        len: &mut usize,
+        cache: &mut RangeCache,
+    ) -> f32 {
+        match self.isa.0 {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: a `PairIsa` of `Avx2` exists only where the CPU has AVX2 and FMA
+            // (`PairIsa::new`); the coordinates hold every particle of `grid` plus `PAD` entries
+            // (asserted in `avx2::neighbours`).
+            Isa::Avx2 => unsafe { avx2::neighbours(self, xi, nbr, len, cache) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: a `PairIsa` of `Avx512` exists only where the CPU has AVX2, FMA and
+            // AVX-512F (`PairIsa::new`); loads are masked to the ranges.
+            Isa::Avx512 => unsafe { avx512::neighbours(self, xi, nbr, len, cache) },
+            _ => self.neighbours_scalar(xi, nbr, len),
         }
+    }
+
+    #[inline(always)]
+    fn neighbours_scalar(&self, xi: Vec3, nbr: &mut Vec<u32>, len: &mut usize) -> f32 {
+        let (pos, h2) = (self.pos, self.h2);
+        let mut sum_w = 0.0f32;
+        let mut n = *len;
+        self.grid.for_each_range_stencil(xi, self.stencil, |s, e| {
+            if nbr.len() < n + (e - s) {
+                nbr.resize(n + (e - s) + 1024, 0);
+            }
+            // Branch-free: every candidate is stored, and the fill `n` advances only past those
+            // within h.
+            for (j, xj) in (s..e).zip(&pos[s..e]) {
+                let r2 = (xi - *xj).length_squared();
+                nbr[n] = j as u32;
+                n += (r2 < h2) as usize;
+                let q = h2 - r2;
+                let q = if q > 0.0 { q } else { 0.0 };
+                sum_w += q * q * q;
+            }
+        });
+        *len = n;
+        sum_w
     }
 }
 
