@@ -15,7 +15,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use super::akinci::{crossing, Coupling, SensorSet};
-use super::grid::Stencil;
+use super::grid::{NeighbourGrid, Stencil};
 use super::pairs::{pair_forces, Candidates, Packed, PairConsts, PairIsa};
 use super::{Chunk, SphWind, StepStats, CHUNK};
 
@@ -202,7 +202,7 @@ impl SphWind {
                 let mut max_a = 0.0f32;
                 let mut max_app = 0.0f32;
                 let mut max_rel = 0.0f32;
-                for li in 0..acc.len() {
+                for (li, acc_i) in acc.iter_mut().enumerate() {
                     let i = ci * CHUNK + li;
                     let Packed {
                         x: xi,
@@ -239,7 +239,7 @@ impl SphWind {
                     }
                     a += f_s / m;
                     max_a = max_a.max(a.length());
-                    acc[li] = a + g;
+                    *acc_i = a + g;
                 }
                 ch.max_accel = max_a;
                 ch.max_approach = max_app;
@@ -264,84 +264,160 @@ impl SphWind {
         let n = self.n_active;
         let n_chunks = n.div_ceil(CHUNK);
         self.sensor_grid.build(&self.sensor_x1, self.kernels.h_m);
-        let sgrid = &self.sensor_grid;
-        let (sx0, sx1) = (&self.sensor_x0, &self.sensor_x1);
-        let (sn0, sn1) = (&self.sensor_n0, &self.sensor_n1);
         let sv = &sensors.velocities;
         let patch = &sensors.patch_radius_m;
         let reach = patch.iter().copied().fold(0.0f32, f32::max)
             + dts * sv.iter().map(|v| v.length()).fold(0.0f32, f32::max);
-        let m = self.mass_kg;
-        let offset = 1e-3 * self.params.spacing_m;
-        let acc = &self.accels;
-        let inflow = self.inflow;
+        let advance = Advance {
+            dts,
+            accels: &self.accels,
+            inflow: self.inflow,
+            sheet: Sheet {
+                grid: &self.sensor_grid,
+                x0: &self.sensor_x0,
+                x1: &self.sensor_x1,
+                n0: &self.sensor_n0,
+                n1: &self.sensor_n1,
+                velocities: sv,
+                patch,
+                reach,
+                mass_kg: self.mass_kg,
+                offset: 1e-3 * self.params.spacing_m,
+            },
+        };
         self.positions[..n]
             .par_chunks_mut(CHUNK)
             .zip(self.velocities[..n].par_chunks_mut(CHUNK))
             .zip(self.chunks[..n_chunks].par_iter_mut())
             .enumerate()
-            .for_each(|(ci, ((xs, vs), ch))| {
-                ch.impulses.clear();
-                ch.wind_impulse = [0.0; 3];
-                ch.collisions = 0;
-                ch.crossings = 0;
-                for li in 0..xs.len() {
-                    let i = ci * CHUNK + li;
-                    let x0 = xs[li];
-                    let mut v = match inflow {
-                        Some((u, s_end, v_amb)) if x0.dot(u) < s_end => v_amb,
-                        _ => vs[li] + acc[i] * dts,
-                    };
-                    let mut x1 = x0 + v * dts;
-                    if !sgrid.is_empty() {
-                        let mut corrected = false;
-                        // Up to three passes: a correction against one sensor may meet another's plane.
-                        for _ in 0..3 {
-                            let mut hit = None;
-                            sgrid.for_each_range(x1, reach + (x1 - x0).length(), |s, e| {
-                                for &k in &sgrid.sorted[s..e] {
-                                    let k = k as usize;
-                                    if hit.is_none() {
-                                        if let Some(c) = crossing(
-                                            x0, x1, sx0[k], sx1[k], sn0[k], sn1[k], patch[k],
-                                        ) {
-                                            hit = Some((k, c));
-                                        }
-                                    }
-                                }
-                            });
-                            let Some((k, (d0, d1))) = hit else { break };
-                            let nk = sn1[k];
-                            x1 += (offset.copysign(d0) - d1) * nk;
-                            let vn = (v - sv[k]).dot(nk);
-                            if vn * d0 < 0.0 {
-                                let dv = -vn * nk;
-                                v += dv;
-                                ch.impulses.push((k as u32, -m * dv));
-                                for c in 0..3 {
-                                    ch.wind_impulse[c] += (m * dv[c]) as f64;
-                                }
-                            }
-                            ch.collisions += 1;
-                            corrected = true;
-                        }
-                        // Unmoved, the end point was just checked against the same sensors.
-                        let mut crossed = false;
-                        if corrected {
-                            sgrid.for_each_range(x1, reach + (x1 - x0).length(), |s, e| {
-                                for &k in &sgrid.sorted[s..e] {
-                                    let k = k as usize;
-                                    crossed |=
-                                        crossing(x0, x1, sx0[k], sx1[k], sn0[k], sn1[k], patch[k])
-                                            .is_some();
-                                }
-                            });
-                        }
-                        ch.crossings += crossed as u64;
+            .for_each(|(ci, ((xs, vs), ch))| advance.chunk(ci * CHUNK, xs, vs, ch));
+    }
+}
+
+/// One sub-step's move of the particles (`SphWind::integrate`): the sub-step, s, the particles'
+/// accelerations, the inflow buffer (direction, end along it, wind speed: its particles move at
+/// the wind's speed) and the sensor sheet they must not cross.
+struct Advance<'a> {
+    dts: f32,
+    accels: &'a [Vec3],
+    inflow: Option<(Vec3, f32, Vec3)>,
+    sheet: Sheet<'a>,
+}
+
+impl Advance<'_> {
+    /// Moves the chunk of particles `first..first + xs.len()` and records in `ch` what the sheet
+    /// stopped.
+    fn chunk(&self, first: usize, xs: &mut [Vec3], vs: &mut [Vec3], ch: &mut Chunk) {
+        ch.impulses.clear();
+        ch.wind_impulse = [0.0; 3];
+        ch.collisions = 0;
+        ch.crossings = 0;
+        for (li, (x, v)) in xs.iter_mut().zip(vs.iter_mut()).enumerate() {
+            (*x, *v) = self.particle(first + li, *x, *v, ch);
+        }
+    }
+
+    /// Position and velocity of particle `i` (at `x0`, moving at `v0`) after the sub-step.
+    fn particle(&self, i: usize, x0: Vec3, v0: Vec3, ch: &mut Chunk) -> (Vec3, Vec3) {
+        let mut v = match self.inflow {
+            Some((u, s_end, v_amb)) if x0.dot(u) < s_end => v_amb,
+            _ => v0 + self.accels[i] * self.dts,
+        };
+        let mut x1 = x0 + v * self.dts;
+        let sheet = &self.sheet;
+        if !sheet.grid.is_empty() {
+            // A move the sheet did not stop was just checked; a stopped one is checked again.
+            let crossed = sheet.stop(x0, &mut x1, &mut v, ch) && sheet.any_crossing(x0, x1);
+            ch.crossings += crossed as u64;
+        }
+        (x1, v)
+    }
+}
+
+/// The sensor sheet of one sub-step as the distance check (5.2) sees it: the grid of the sensors
+/// at the end of the sub-step, their positions and normals at its start and end, their velocities
+/// and patch radii, how far from a move's end a sensor whose patch the move passes can lie beyond
+/// the move's length, the wind particles' mass and the offset at which a stopped particle is put
+/// back.
+struct Sheet<'a> {
+    grid: &'a NeighbourGrid,
+    x0: &'a [Vec3],
+    x1: &'a [Vec3],
+    n0: &'a [Vec3],
+    n1: &'a [Vec3],
+    velocities: &'a [Vec3],
+    patch: &'a [f32],
+    reach: f32,
+    mass_kg: f32,
+    offset: f32,
+}
+
+impl Sheet<'_> {
+    /// Stops a particle that moves from `x0` to `*x1` at `*v` where it would cross the sheet,
+    /// removes its normal velocity relative to the sensor and records the impulse in `ch`; returns
+    /// whether it did.
+    fn stop(&self, x0: Vec3, x1: &mut Vec3, v: &mut Vec3, ch: &mut Chunk) -> bool {
+        let mut corrected = false;
+        // Up to three passes: a correction against one sensor may meet another's plane.
+        for _ in 0..3 {
+            let Some((k, (d0, d1))) = self.first_crossing(x0, *x1) else {
+                break;
+            };
+            let nk = self.n1[k];
+            *x1 += (self.offset.copysign(d0) - d1) * nk;
+            let vn = (*v - self.velocities[k]).dot(nk);
+            if vn * d0 < 0.0 {
+                let dv = -vn * nk;
+                *v += dv;
+                ch.impulses.push((k as u32, -self.mass_kg * dv));
+                for c in 0..3 {
+                    ch.wind_impulse[c] += (self.mass_kg * dv[c]) as f64;
+                }
+            }
+            ch.collisions += 1;
+            corrected = true;
+        }
+        corrected
+    }
+
+    /// The first sensor (in grid order) whose patch the move from `x0` to `x1` passes through,
+    /// with the signed distances [`crossing`] returns.
+    fn first_crossing(&self, x0: Vec3, x1: Vec3) -> Option<(usize, (f32, f32))> {
+        let mut hit = None;
+        self.grid
+            .for_each_range(x1, self.reach + (x1 - x0).length(), |s, e| {
+                for &k in &self.grid.sorted[s..e] {
+                    let k = k as usize;
+                    if hit.is_none() {
+                        hit = self.crossing(k, x0, x1).map(|c| (k, c));
                     }
-                    xs[li] = x1;
-                    vs[li] = v;
                 }
             });
+        hit
+    }
+
+    /// Whether the move from `x0` to `x1` passes through any sensor's patch.
+    fn any_crossing(&self, x0: Vec3, x1: Vec3) -> bool {
+        let mut crossed = false;
+        self.grid
+            .for_each_range(x1, self.reach + (x1 - x0).length(), |s, e| {
+                for &k in &self.grid.sorted[s..e] {
+                    crossed |= self.crossing(k as usize, x0, x1).is_some();
+                }
+            });
+        crossed
+    }
+
+    /// [`crossing`] of the move from `x0` to `x1` against sensor `k`.
+    fn crossing(&self, k: usize, x0: Vec3, x1: Vec3) -> Option<(f32, f32)> {
+        crossing(
+            x0,
+            x1,
+            self.x0[k],
+            self.x1[k],
+            self.n0[k],
+            self.n1[k],
+            self.patch[k],
+        )
     }
 }
