@@ -164,6 +164,21 @@ impl SphWind {
             });
     }
 
+    /// The constants of the pair forces.
+    pub(super) fn pair_consts(&self) -> PairConsts {
+        let k = &self.kernels;
+        // Monaghan's Pi_ij = -nu (v_ij . x_ij) / (|x_ij|^2 + eps h^2), nu = 2 alpha h c / (rho_i + rho_j).
+        let av = 2.0 * self.params.artificial_viscosity * k.h_m * self.params.sound_speed_m_s;
+        PairConsts {
+            h: k.h_m,
+            spiky_c: k.spiky_grad_c,
+            visc_c: k.visc_lap_c,
+            m: self.mass_kg,
+            av,
+            av_eps: 0.01 * k.h2,
+        }
+    }
+
     /// Accelerations from pressure (5.5), viscosity (5.6) and the sensors (5.15, 5.17); the
     /// sensors' reactions (5.16, 5.19) are recorded per chunk.
     pub(super) fn forces(&mut self, sensors: &SensorSet, stats: &mut StepStats) {
@@ -172,9 +187,6 @@ impl SphWind {
         let m = self.mass_kg;
         let mu = self.params.viscosity;
         let g = self.gravity;
-        // Monaghan's Pi_ij = -nu (v_ij . x_ij) / (|x_ij|^2 + eps h^2), nu = 2 alpha h c / (rho_i + rho_j).
-        let av = 2.0 * self.params.artificial_viscosity * k.h_m * self.params.sound_speed_m_s;
-        let av_eps = 0.01 * k.h2;
         let coupling = Coupling::new(&self.params, self.rest_density);
         let rho0 = self.rest_density;
         let pk = &self.packed;
@@ -182,14 +194,7 @@ impl SphWind {
         let sv = &sensors.velocities;
         let sn = &sensors.normals;
         let vol = &sensors.volumes;
-        let pc = PairConsts {
-            h: k.h_m,
-            spiky_c: k.spiky_grad_c,
-            visc_c: k.visc_lap_c,
-            m,
-            av,
-            av_eps,
-        };
+        let pc = self.pair_consts();
         let isa = self.isa;
         let n_chunks = n.div_ceil(CHUNK);
         self.accels[..n]

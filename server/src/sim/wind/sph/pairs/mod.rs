@@ -10,12 +10,21 @@
 //! compress by a permutation table). [`pair_forces`] loads eight neighbours' 32-byte [`Packed`]
 //! records and transposes them into eight lanes of position, density, velocity and p / rho^2.
 //!
-//! The SIMD and scalar paths sum in different orders (eight partial sums, fused multiply-adds,
-//! and the SIMD path's grid cells of h rather than h/2 order the particles differently), so their
-//! results differ by float rounding: after one step 8e-7 of rho_0 on a density and 5e-6 m/s on a
-//! speed, after 0.25 s 2e-4 of the plate's force (`tests/sph.rs`). Each path is deterministic, and
-//! the choice is fixed per wind (`SphWind::set_isa`, the widest path by default), so 1 and 2
-//! threads on one machine take the same path and give the same state bit for bit.
+//! The SIMD and scalar paths round differently (fused multiply-adds, eight or sixteen partial
+//! sums), so their results differ by float rounding. Called on the same particles of the thesis'
+//! stream past a plate (the tests here), the SIMD loops find the scalar one's neighbour lists (but
+//! for a candidate whose r^2 lies within 1e-6 of h^2, which the fused r^2 may round to the other
+//! side) and give, within 2e-6 (measured: up to 4e-7): its density sum, relative; its pressure
+//! force and viscosity sum, of the sum of the terms' bounds, each term with one of its kernel's
+//! h - r taken as h and v_ij . x_ij as |v_ij| |x_ij| (a rounding of r or of v_ij . x_ij moves a
+//! term by that share of its bound, however small the term); its approach speed, of the largest
+//! relative speed. The AVX-512 candidate test finds the AVX2 one's lists bit for bit (the same
+//! fused r^2, in the same order), but not its density sum. In a run the SIMD path's grid cells of
+//! h rather than h/2 also order the particles differently, and the flow grows the differences:
+//! after one step 8e-7 of rho_0 on a density and 5e-6 m/s on a speed, after 0.25 s 2e-4 of the
+//! plate's force (`tests/sph.rs`). Each path is deterministic, and the choice is fixed per wind
+//! (`SphWind::set_isa`, the widest path by default), so 1 and 2 threads on one machine take the
+//! same path and give the same state bit for bit.
 
 use glam::Vec3;
 
@@ -313,6 +322,9 @@ mod avx512;
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::wind::ambient::{AmbientWind, WindParams};
+    use crate::sim::wind::sph::akinci::SensorSet;
+    use crate::sim::wind::sph::{SphParams, SphWind};
 
     #[test]
     fn only_what_the_cpu_runs_is_chosen() {
@@ -331,5 +343,170 @@ mod tests {
             .find(|isa| isa.available());
         assert_eq!(Some(best.isa()), widest);
         assert_eq!(format!("{best:?}"), format!("{:?}", best.isa()));
+    }
+
+    /// The thesis' stream (8 m/s) past a held 0.8 x 1.2 m plate of 13 x 13 sensors after 1 s (60
+    /// steps), sorted and searched once more with `isa`: the particle arrays, grid, coordinates
+    /// and packed records (with the densities) as the pair loops read them mid-flow.
+    fn stream(isa: PairIsa) -> SphWind {
+        let centre = Vec3::new(0.0, 5.0, 0.0);
+        let ambient = AmbientWind::new(WindParams {
+            speed_m_s: 8.0,
+            ..Default::default()
+        });
+        let mut wind = SphWind::new(SphParams::thesis(), 3);
+        wind.set_isa(isa);
+        wind.set_focus(&[centre]);
+        let mut sensors = SensorSet::new();
+        let dt = 1.0 / 60.0;
+        for s in 0..60 {
+            sensors.clear();
+            for i in 0..13 {
+                for j in 0..13 {
+                    let z = (i as f32 + 0.5) / 13.0 * 0.8 - 0.4;
+                    let y = (j as f32 + 0.5) / 13.0 * 1.2 - 0.6;
+                    let x = centre + Vec3::new(0.0, y, z);
+                    sensors.push(x, Vec3::ZERO, 0.002, Vec3::NEG_X, 0);
+                }
+            }
+            wind.step(dt, &ambient, s as f32 * dt, &mut sensors);
+        }
+        wind.sort();
+        wind.search(&sensors);
+        wind
+    }
+
+    /// The pair loops of `wind`'s instruction set against the scalar ones, particle by particle,
+    /// within the bounds the module doc states: the same neighbour lists (but for a candidate at
+    /// r^2 within 1e-6 of h^2, which the fused r^2 may round to the other side), the density sums,
+    /// pressure forces, viscosity sums and approach speeds within `TOL` of their scales. Returns
+    /// the neighbour lists.
+    fn against_scalar(wind: &SphWind) -> Vec<Vec<u32>> {
+        const TOL: f64 = 2e-6;
+        let (isa, n, h, h2) = (wind.isa, wind.n_active, wind.kernels.h_m, wind.kernels.h2);
+        let simd = Candidates {
+            isa,
+            grid: &wind.grid,
+            stencil: &wind.stencil.as_ref().expect("searched").1,
+            coords: &wind.coords,
+            pos: &wind.positions,
+            h2,
+        };
+        let scalar = Candidates {
+            isa: PairIsa::SCALAR,
+            ..simd
+        };
+        let (pc, pk) = (wind.pair_consts(), &wind.packed);
+        let (mut cache_a, mut cache_b) = (RangeCache::default(), RangeCache::default());
+        let (mut nbr_a, mut nbr_b) = (Vec::new(), Vec::new());
+        let mut lists = Vec::with_capacity(n);
+        // density sum, pressure force, viscosity sum, approach speed
+        let mut worst = [0f64; 4];
+        let (mut boundary, mut pressured) = (0usize, 0usize);
+        for (i, &xi) in wind.positions[..n].iter().enumerate() {
+            let (mut len_a, mut len_b) = (0, 0);
+            let w_a = simd.neighbours(xi, &mut nbr_a, &mut len_a, &mut cache_a);
+            let w_b = scalar.neighbours(xi, &mut nbr_b, &mut len_b, &mut cache_b);
+            let (list_a, list_b) = (&nbr_a[..len_a], &nbr_b[..len_b]);
+            let alone = |a: &[u32], b: &[u32]| -> Vec<u32> {
+                a.iter().filter(|j| !b.contains(j)).copied().collect()
+            };
+            for j in alone(list_a, list_b)
+                .into_iter()
+                .chain(alone(list_b, list_a))
+            {
+                boundary += 1;
+                let xj = wind.positions[j as usize];
+                let r2_over_h2 = (xi.as_dvec3() - xj.as_dvec3()).length_squared() / h2 as f64;
+                assert!(
+                    (r2_over_h2 - 1.0).abs() < 1e-6,
+                    "particle {i}: only one path finds {j}, at r^2 / h^2 = {r2_over_h2}"
+                );
+            }
+            let (a_a, visc_a, app_a) = pair_forces(isa, pk, i, list_a, &pc);
+            let (a_b, visc_b, app_b) = pair_forces(PairIsa::SCALAR, pk, i, list_a, &pc);
+            // The scales: the sums of the terms' bounds, each term with one of its kernel's
+            // (h - r) taken as h and v_ij . x_ij as |v_ij| |x_ij|; the largest |v_ij|.
+            let (mut scale_a, mut scale_visc, mut scale_app) = (0f32, 0f32, 0f32);
+            let me = pk[i];
+            for &j in list_a {
+                let q = pk[j as usize];
+                let len = (me.x - q.x).length();
+                let d = (h - len).max(0.0);
+                let v_ij = (me.v - q.v).length();
+                let pi = pc.av * v_ij * len / ((me.rho + q.rho) * (len * len + pc.av_eps));
+                scale_a += (pc.spiky_c * d * h * pc.m * (me.pt + q.pt + pi)).abs();
+                scale_visc += (pc.m / q.rho * pc.visc_c * h * v_ij).abs();
+                scale_app = scale_app.max(v_ij);
+            }
+            pressured += (me.pt > 0.0) as usize;
+            let errors = [
+                (w_a - w_b, w_b),
+                ((a_a - a_b).length(), scale_a),
+                ((visc_a - visc_b).length(), scale_visc),
+                (app_a - app_b, scale_app),
+            ];
+            for (w, (e, scale)) in worst.iter_mut().zip(errors) {
+                let e = if scale > 0.0 { e / scale } else { e };
+                *w = w.max(e.abs() as f64);
+            }
+            lists.push(list_a.to_vec());
+        }
+        let [w, a, visc, app] = worst;
+        eprintln!(
+            "{isa:?} against Scalar on {n} particles ({pressured} under pressure): {boundary} \
+             neighbours found by one path only; density sum {w:.1e} relative, pressure force \
+             {a:.1e} and viscosity sum {visc:.1e} of their terms' bounds, approach speed \
+             {app:.1e} of the largest relative speed"
+        );
+        assert!(
+            n > 5_000 && pressured > 1_000,
+            "the stream has {n} SPH particles, {pressured} under pressure"
+        );
+        assert!(w < TOL, "density sums differ by {w:e} relative");
+        assert!(a < TOL, "pressure forces differ by {a:e} of their scale");
+        assert!(
+            visc < TOL,
+            "viscosity sums differ by {visc:e} of their scale"
+        );
+        assert!(
+            app < TOL,
+            "approach speeds differ by {app:e} of their scale"
+        );
+        lists
+    }
+
+    #[test]
+    fn avx2_pair_loops_agree_with_the_scalar_ones() {
+        let isa = match PairIsa::new(Isa::Avx2) {
+            Ok(isa) => isa,
+            Err(e) => return eprintln!("skipped: {e}"),
+        };
+        against_scalar(&stream(isa));
+    }
+
+    /// And the AVX-512 candidate test finds the AVX2 one's lists bit for bit.
+    #[test]
+    fn avx512_pair_loops_agree_with_the_scalar_ones() {
+        let isa = match PairIsa::new(Isa::Avx512) {
+            Ok(isa) => isa,
+            Err(e) => return eprintln!("skipped: {e}"),
+        };
+        let wind = stream(isa);
+        let lists = against_scalar(&wind);
+        let avx2 = Candidates {
+            isa: PairIsa::new(Isa::Avx2).expect("AVX-512 needs AVX2"),
+            grid: &wind.grid,
+            stencil: &wind.stencil.as_ref().expect("searched").1,
+            coords: &wind.coords,
+            pos: &wind.positions,
+            h2: wind.kernels.h2,
+        };
+        let (mut cache, mut nbr) = (RangeCache::default(), Vec::new());
+        for (i, &xi) in wind.positions[..wind.n_active].iter().enumerate() {
+            let mut len = 0;
+            avx2.neighbours(xi, &mut nbr, &mut len, &mut cache);
+            assert_eq!(nbr[..len], lists[i], "particle {i}: AVX2 and AVX-512 lists");
+        }
     }
 }
