@@ -281,8 +281,11 @@ mod tests {
         }
     }
 
-    #[test]
-    fn four_lanes_give_the_bits_of_one_panel_each() {
+    /// `x4` (a build of `panel_force_x4`) against `panel_force`, lane by lane, bit for bit: still
+    /// air, a breath, the wind along the normal both ways, and sixty directions of 2 to 8 m/s.
+    fn lanes_give_the_bits_of_one_panel_each(
+        x4: impl Fn(&AeroTable, Vec3x4, Vec3, Vec4, f32) -> Vec3x4,
+    ) {
         let t = AeroTable::for_aspect_ratio(0.8);
         let n = Vec3::new(0.3, -0.4, 0.866).normalize();
         let mut cases = vec![Vec3::ZERO, Vec3::splat(1e-7), n * 8.0, -n * 3.0];
@@ -303,7 +306,7 @@ mod tests {
                 z: lane(|v| v.z),
             };
             let area = Vec4::new(0.01, 0.02, 0.005, 1.0);
-            let f = t.panel_force_x4(v, n, area, 1.21);
+            let f = x4(&t, v, n, area, 1.21);
             for l in 0..4 {
                 let one = t.panel_force(c[l % c.len()], n, area[l], 1.21);
                 let got = Vec3::new(f.x[l], f.y[l], f.z[l]);
@@ -314,6 +317,31 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn four_lanes_give_the_bits_of_one_panel_each() {
+        lanes_give_the_bits_of_one_panel_each(AeroTable::panel_force_x4);
+    }
+
+    /// `panel_force_x4` as `Kite::aero_table_avx` compiles it, inlined into an AVX function.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    fn panel_force_x4_avx(t: &AeroTable, v: Vec3x4, n: Vec3, area: Vec4, rho: f32) -> Vec3x4 {
+        t.panel_force_x4(v, n, area, rho)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn four_lanes_compiled_for_avx_give_the_bits_of_one_panel_each() {
+        if !is_x86_feature_detected!("avx") {
+            eprintln!("skipped: this CPU lacks AVX");
+            return;
+        }
+        // SAFETY: this CPU has AVX (checked above).
+        lanes_give_the_bits_of_one_panel_each(|t, v, n, a, rho| unsafe {
+            panel_force_x4_avx(t, v, n, a, rho)
+        });
     }
 
     #[test]

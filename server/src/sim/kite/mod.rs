@@ -572,7 +572,8 @@ impl Kite {
     }
 
     /// [`Kite::aero_table`] compiled for AVX: the same operations (no fused multiply-adds), so the
-    /// same bits, in the three-operand encoding, which spares the SSE2 code's register copies.
+    /// same bits (tested on a flying kite), in the three-operand encoding, which spares the SSE2
+    /// code's register copies.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx")]
     fn aero_table_avx(&mut self, wind: Vec3, rho: f32) {
@@ -912,6 +913,51 @@ mod tests {
                 (y_cp - expect_y).abs() < 0.01,
                 "alpha {alpha}: cp at y {y_cp}, law {expect_y}"
             );
+        }
+    }
+
+    /// The AVX build of the table aerodynamics (`aero_table_avx`, what `aero_table` runs on a CPU
+    /// with AVX, `panel_force_x4` inlined into it) gives the portable body's bits, every output:
+    /// thesis-single-table's kite at each step of its first 3 s of flight, in the wind it flies
+    /// in and in a stronger gust from the side.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx_table_aerodynamics_gives_the_scalar_bits() {
+        if !is_x86_feature_detected!("avx") {
+            eprintln!("skipped: this CPU lacks AVX");
+            return;
+        }
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("scenes/thesis-single-table.toml");
+        let scene = crate::sim::Scene::from_file(&path).expect("thesis-single-table");
+        let mut world = crate::sim::World::from_scene(&scene);
+        let bits = |k: &Kite| {
+            let mut v = vec![k.forces_in_body as u32];
+            let mats = [k.aero_damping_lin_b, k.aero_damping_ang_b];
+            let vecs = [k.aero_force, k.aero_moment].into_iter();
+            v.extend(
+                mats.iter()
+                    .flat_map(|m| m.to_cols_array())
+                    .map(f32::to_bits),
+            );
+            v.extend(
+                vecs.chain(k.sensor_force_b.iter().copied())
+                    .flat_map(|f| f.to_array().map(f32::to_bits)),
+            );
+            v
+        };
+        for step in 0..300 {
+            world.step(&[]);
+            let kite = &world.kites()[0];
+            let wind = world.wind_at(kite.state.position);
+            for w in [wind, 1.4 * wind + Vec3::new(0.0, 0.8, 3.0)] {
+                let (mut a, mut b) = (kite.clone(), kite.clone());
+                a.aero_table_in(w, crate::sim::AIR_DENSITY_KG_M3);
+                // SAFETY: this CPU has AVX (checked above).
+                unsafe { b.aero_table_avx(w, crate::sim::AIR_DENSITY_KG_M3) };
+                assert!(a.aero_force.length() > 1.0, "step {step}: the kite flies");
+                assert_eq!(bits(&a), bits(&b), "step {step}, wind {w}");
+            }
         }
     }
 

@@ -28,7 +28,8 @@ pub fn external_forces_into(line: &Line, env: &LineEnv, f: &mut Vec<Vec3>) {
 }
 
 /// [`external_forces`] compiled for AVX: the same operations (no fused multiply-adds), so the
-/// same bits, in the three-operand encoding and with the f64 power law four lanes wide.
+/// same bits (tested on a flying line), in the three-operand encoding and with the f64 power law
+/// four lanes wide.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx")]
 fn external_forces_avx(line: &Line, env: &LineEnv, f: &mut Vec<Vec3>) {
@@ -157,4 +158,85 @@ pub fn spring_force(
     let n = d / len;
     let t = k_n_per_m * (len - rest_m) + c_n_s_per_m * (vb - va).dot(n);
     n * t.max(0.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::line::LineEnd;
+    use crate::sim::scene::Scene;
+    use crate::sim::wind::ambient::{AmbientWind, GustParams, WindParams, WindProfile};
+    use crate::sim::{AIR_DENSITY_KG_M3, GRAVITY_M_S2};
+
+    /// The AVX build of the line's external forces (`external_forces_avx`, what
+    /// `external_forces_into` runs on a CPU with AVX) gives the portable body's bits: a line of
+    /// 100 segments of 0.1 m (and of 103, whose last three take the one-segment loop) from the hand
+    /// to a point 8.5 m off, downwind and up, that holds it as a kite would, in a power-law wind
+    /// (exponent 0.14) of 8 m/s at 10 m with gusts, at each step of 5 s of its motion by CSM.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx_line_drag_gives_the_scalar_bits() {
+        if !is_x86_feature_detected!("avx") {
+            eprintln!("skipped: this CPU lacks AVX");
+            return;
+        }
+        let mut wind = AmbientWind::with_seed(
+            WindParams {
+                profile: WindProfile::Power { exponent: 0.14 },
+                gusts: Some(GustParams::default()),
+                ..Default::default()
+            },
+            11,
+        );
+        let text =
+            "name = \"t\"\n[[lines]]\nname = \"l\"\ntoward = [1.0, 1.0, 0.0]\nlength_m = 1.0\n";
+        let scene = Scene::from_toml("t", text).expect("a line scene");
+        let dt = 1.0 / 60.0;
+        for segments in [100, 103] {
+            let mut p = scene.lines[0].params();
+            p.segment_length_m = 0.1;
+            let hand = Vec3::new(0.0, 1.0, 0.0);
+            let end = LineEnd::Fixed {
+                position: [6.0, 7.0, 1.0],
+            };
+            let mut line = Line::new(
+                p,
+                hand,
+                Vec3::new(6.0, 7.0, 1.0),
+                0.1 * segments as f32,
+                end,
+            );
+            let (mut scalar, mut avx) = (Vec::new(), Vec::new());
+            let mut moved = 0.0f32;
+            for step in 0..300 {
+                let time_s = step as f32 * dt;
+                wind.set_time(time_s);
+                let env = LineEnv {
+                    gravity: Vec3::new(0.0, -GRAVITY_M_S2, 0.0),
+                    air_density_kg_m3: AIR_DENSITY_KG_M3,
+                    wind: &wind,
+                    time_s,
+                };
+                external_forces_in(&line, &env, &mut scalar);
+                // SAFETY: this CPU has AVX (checked above).
+                unsafe { external_forces_avx(&line, &env, &mut avx) };
+                let bits = |f: &[Vec3]| -> Vec<[u32; 3]> {
+                    f.iter().map(|v| v.to_array().map(f32::to_bits)).collect()
+                };
+                assert_eq!(
+                    bits(&scalar),
+                    bits(&avx),
+                    "{segments} segments, step {step}"
+                );
+                moved = moved.max(
+                    line.velocities
+                        .iter()
+                        .map(|v| v.length())
+                        .fold(0.0, f32::max),
+                );
+                line.step(dt, &env, hand, &mut []);
+            }
+            assert!(moved > 0.5, "the line moves in the wind ({moved} m/s)");
+        }
+    }
 }

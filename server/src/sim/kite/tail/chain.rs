@@ -58,7 +58,7 @@ impl TailChain {
     }
 
     /// [`TailChain::step`] compiled for AVX: the same operations (no fused multiply-adds), so the
-    /// same bits, in the three-operand encoding.
+    /// same bits (tested on a tail in wind), in the three-operand encoding.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx")]
     fn step_avx(
@@ -141,5 +141,71 @@ impl TailChain {
 
     pub fn is_finite(&self) -> bool {
         all_finite(&self.positions) && all_finite(&self.velocities)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::kite::tail::TailModel;
+    use crate::sim::wind::ambient::{AmbientWind, GustParams, WindParams, WindProfile};
+    use crate::sim::{AIR_DENSITY_KG_M3, GRAVITY_M_S2};
+
+    /// The AVX build of the position-based tail (`step_avx`, what `step` runs on a CPU with AVX)
+    /// gives the portable body's bits: the default ribbon of 10 segments of 0.3 m, hung from a
+    /// point that flies a kite's figure eight (up to 6 m/s) about 20 m up, in a power-law wind of
+    /// 8 m/s with gusts, each path stepping its own copy through 5 s at 60 Hz, every state and
+    /// pull compared at each step.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx_tail_gives_the_scalar_bits() {
+        if !is_x86_feature_detected!("avx") {
+            eprintln!("skipped: this CPU lacks AVX");
+            return;
+        }
+        let spec = TailSpec {
+            model: TailModel::Pbd,
+            ..Default::default()
+        };
+        let wind = AmbientWind::with_seed(
+            WindParams {
+                profile: WindProfile::Power { exponent: 0.14 },
+                gusts: Some(GustParams::default()),
+                ..Default::default()
+            },
+            5,
+        );
+        let gravity = Vec3::new(0.0, -GRAVITY_M_S2, 0.0);
+        let at = |t: f32| {
+            let (s, c) = (1.2 * t).sin_cos();
+            let (s2, c2) = (2.4 * t).sin_cos();
+            let p = Vec3::new(1.0, 20.0 + 1.5 * s2, 4.0 * s);
+            let v = Vec3::new(0.0, 3.6 * c2, 4.8 * c);
+            (p, v)
+        };
+        let (p0, _) = at(0.0);
+        let mut scalar = TailChain::new(&spec, p0, Vec3::new(0.3, -1.0, 0.0).normalize());
+        let mut avx = scalar.clone();
+        let dt = 1.0 / 60.0;
+        let mut pulled = 0.0f32;
+        for step in 0..300 {
+            let t = step as f32 * dt;
+            let (p, v) = at(t);
+            let w = wind.velocity_at(p, t);
+            let rho = AIR_DENSITY_KG_M3;
+            let fa = scalar.step_in(dt, gravity, w, rho, p, v);
+            // SAFETY: this CPU has AVX (checked above).
+            let fb = unsafe { avx.step_avx(dt, gravity, w, rho, p, v) };
+            let bits = |f: Vec3, c: &TailChain| {
+                let mut b = vec![f.to_array().map(f32::to_bits)];
+                for x in [&c.positions, &c.velocities, &c.previous] {
+                    b.extend(x.iter().map(|v| v.to_array().map(f32::to_bits)));
+                }
+                b
+            };
+            assert_eq!(bits(fa, &scalar), bits(fb, &avx), "step {step}");
+            pulled = pulled.max(fa.length());
+        }
+        assert!(pulled > 0.1, "the tail pulls ({pulled} N)");
     }
 }
