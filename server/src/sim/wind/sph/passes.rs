@@ -15,8 +15,8 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use super::akinci::{crossing, Coupling, SensorSet};
-use super::grid::Stencil;
-use super::pairs::{neighbours, pair_forces, Packed, PairConsts, PairIsa};
+use super::grid::{NeighbourGrid, Stencil};
+use super::pairs::{pair_forces, Candidates, Packed, PairConsts, PairIsa};
 use super::{Chunk, SphWind, StepStats, CHUNK};
 
 impl SphWind {
@@ -28,7 +28,7 @@ impl SphWind {
         // rather than 25 rows of about 5, which would leave most of the 8 lanes idle and pay the
         // row lookup 25 times.
         let n = self.n_active;
-        let cell = if self.isa == PairIsa::Scalar {
+        let cell = if self.isa == PairIsa::SCALAR {
             0.5 * h
         } else {
             h
@@ -107,6 +107,14 @@ impl SphWind {
             self.sensor_stencil = Some((sgrid.cell_m, Stencil::new(k.h_m, sgrid.cell_m)));
         }
         let sensor_stencil = &self.sensor_stencil.as_ref().expect("stencil just built").1;
+        let cand = Candidates {
+            isa,
+            grid,
+            stencil,
+            coords,
+            pos,
+            h2,
+        };
         self.chunks[..n_chunks]
             .par_iter_mut()
             .zip(self.densities[..n].par_chunks_mut(CHUNK))
@@ -124,18 +132,7 @@ impl SphWind {
                     let xi = pos[lo + li];
                     ch.nbr_start.push(len as u32);
                     // Sum of (h^2 - r^2)^3 over the particles within h (5.4; itself included).
-                    let sum_w = neighbours(
-                        isa,
-                        grid,
-                        stencil,
-                        coords,
-                        pos,
-                        xi,
-                        h2,
-                        &mut ch.nbr,
-                        &mut len,
-                        &mut ch.ranges,
-                    );
+                    let sum_w = cand.neighbours(xi, &mut ch.nbr, &mut len, &mut ch.ranges);
                     ch.sen_start.push(ch.sen.len() as u32);
                     let sen = &mut ch.sen;
                     let mut sum_s = 0.0;
@@ -167,6 +164,21 @@ impl SphWind {
             });
     }
 
+    /// The constants of the pair forces.
+    pub(super) fn pair_consts(&self) -> PairConsts {
+        let k = &self.kernels;
+        // Monaghan's Pi_ij = -nu (v_ij . x_ij) / (|x_ij|^2 + eps h^2), nu = 2 alpha h c / (rho_i + rho_j).
+        let av = 2.0 * self.params.artificial_viscosity * k.h_m * self.params.sound_speed_m_s;
+        PairConsts {
+            h: k.h_m,
+            spiky_c: k.spiky_grad_c,
+            visc_c: k.visc_lap_c,
+            m: self.mass_kg,
+            av,
+            av_eps: 0.01 * k.h2,
+        }
+    }
+
     /// Accelerations from pressure (5.5), viscosity (5.6) and the sensors (5.15, 5.17); the
     /// sensors' reactions (5.16, 5.19) are recorded per chunk.
     pub(super) fn forces(&mut self, sensors: &SensorSet, stats: &mut StepStats) {
@@ -175,9 +187,6 @@ impl SphWind {
         let m = self.mass_kg;
         let mu = self.params.viscosity;
         let g = self.gravity;
-        // Monaghan's Pi_ij = -nu (v_ij . x_ij) / (|x_ij|^2 + eps h^2), nu = 2 alpha h c / (rho_i + rho_j).
-        let av = 2.0 * self.params.artificial_viscosity * k.h_m * self.params.sound_speed_m_s;
-        let av_eps = 0.01 * k.h2;
         let coupling = Coupling::new(&self.params, self.rest_density);
         let rho0 = self.rest_density;
         let pk = &self.packed;
@@ -185,14 +194,7 @@ impl SphWind {
         let sv = &sensors.velocities;
         let sn = &sensors.normals;
         let vol = &sensors.volumes;
-        let pc = PairConsts {
-            h: k.h_m,
-            spiky_c: k.spiky_grad_c,
-            visc_c: k.visc_lap_c,
-            m,
-            av,
-            av_eps,
-        };
+        let pc = self.pair_consts();
         let isa = self.isa;
         let n_chunks = n.div_ceil(CHUNK);
         self.accels[..n]
@@ -205,7 +207,7 @@ impl SphWind {
                 let mut max_a = 0.0f32;
                 let mut max_app = 0.0f32;
                 let mut max_rel = 0.0f32;
-                for li in 0..acc.len() {
+                for (li, acc_i) in acc.iter_mut().enumerate() {
                     let i = ci * CHUNK + li;
                     let Packed {
                         x: xi,
@@ -242,7 +244,7 @@ impl SphWind {
                     }
                     a += f_s / m;
                     max_a = max_a.max(a.length());
-                    acc[li] = a + g;
+                    *acc_i = a + g;
                 }
                 ch.max_accel = max_a;
                 ch.max_approach = max_app;
@@ -267,84 +269,160 @@ impl SphWind {
         let n = self.n_active;
         let n_chunks = n.div_ceil(CHUNK);
         self.sensor_grid.build(&self.sensor_x1, self.kernels.h_m);
-        let sgrid = &self.sensor_grid;
-        let (sx0, sx1) = (&self.sensor_x0, &self.sensor_x1);
-        let (sn0, sn1) = (&self.sensor_n0, &self.sensor_n1);
         let sv = &sensors.velocities;
         let patch = &sensors.patch_radius_m;
         let reach = patch.iter().copied().fold(0.0f32, f32::max)
             + dts * sv.iter().map(|v| v.length()).fold(0.0f32, f32::max);
-        let m = self.mass_kg;
-        let offset = 1e-3 * self.params.spacing_m;
-        let acc = &self.accels;
-        let inflow = self.inflow;
+        let advance = Advance {
+            dts,
+            accels: &self.accels,
+            inflow: self.inflow,
+            sheet: Sheet {
+                grid: &self.sensor_grid,
+                x0: &self.sensor_x0,
+                x1: &self.sensor_x1,
+                n0: &self.sensor_n0,
+                n1: &self.sensor_n1,
+                velocities: sv,
+                patch,
+                reach,
+                mass_kg: self.mass_kg,
+                offset: 1e-3 * self.params.spacing_m,
+            },
+        };
         self.positions[..n]
             .par_chunks_mut(CHUNK)
             .zip(self.velocities[..n].par_chunks_mut(CHUNK))
             .zip(self.chunks[..n_chunks].par_iter_mut())
             .enumerate()
-            .for_each(|(ci, ((xs, vs), ch))| {
-                ch.impulses.clear();
-                ch.wind_impulse = [0.0; 3];
-                ch.collisions = 0;
-                ch.crossings = 0;
-                for li in 0..xs.len() {
-                    let i = ci * CHUNK + li;
-                    let x0 = xs[li];
-                    let mut v = match inflow {
-                        Some((u, s_end, v_amb)) if x0.dot(u) < s_end => v_amb,
-                        _ => vs[li] + acc[i] * dts,
-                    };
-                    let mut x1 = x0 + v * dts;
-                    if !sgrid.is_empty() {
-                        let mut corrected = false;
-                        // Up to three passes: a correction against one sensor may meet another's plane.
-                        for _ in 0..3 {
-                            let mut hit = None;
-                            sgrid.for_each_range(x1, reach + (x1 - x0).length(), |s, e| {
-                                for &k in &sgrid.sorted[s..e] {
-                                    let k = k as usize;
-                                    if hit.is_none() {
-                                        if let Some(c) = crossing(
-                                            x0, x1, sx0[k], sx1[k], sn0[k], sn1[k], patch[k],
-                                        ) {
-                                            hit = Some((k, c));
-                                        }
-                                    }
-                                }
-                            });
-                            let Some((k, (d0, d1))) = hit else { break };
-                            let nk = sn1[k];
-                            x1 += (offset.copysign(d0) - d1) * nk;
-                            let vn = (v - sv[k]).dot(nk);
-                            if vn * d0 < 0.0 {
-                                let dv = -vn * nk;
-                                v += dv;
-                                ch.impulses.push((k as u32, -m * dv));
-                                for c in 0..3 {
-                                    ch.wind_impulse[c] += (m * dv[c]) as f64;
-                                }
-                            }
-                            ch.collisions += 1;
-                            corrected = true;
-                        }
-                        // Unmoved, the end point was just checked against the same sensors.
-                        let mut crossed = false;
-                        if corrected {
-                            sgrid.for_each_range(x1, reach + (x1 - x0).length(), |s, e| {
-                                for &k in &sgrid.sorted[s..e] {
-                                    let k = k as usize;
-                                    crossed |=
-                                        crossing(x0, x1, sx0[k], sx1[k], sn0[k], sn1[k], patch[k])
-                                            .is_some();
-                                }
-                            });
-                        }
-                        ch.crossings += crossed as u64;
+            .for_each(|(ci, ((xs, vs), ch))| advance.chunk(ci * CHUNK, xs, vs, ch));
+    }
+}
+
+/// One sub-step's move of the particles (`SphWind::integrate`): the sub-step, s, the particles'
+/// accelerations, the inflow buffer (direction, end along it, wind speed: its particles move at
+/// the wind's speed) and the sensor sheet they must not cross.
+struct Advance<'a> {
+    dts: f32,
+    accels: &'a [Vec3],
+    inflow: Option<(Vec3, f32, Vec3)>,
+    sheet: Sheet<'a>,
+}
+
+impl Advance<'_> {
+    /// Moves the chunk of particles `first..first + xs.len()` and records in `ch` what the sheet
+    /// stopped.
+    fn chunk(&self, first: usize, xs: &mut [Vec3], vs: &mut [Vec3], ch: &mut Chunk) {
+        ch.impulses.clear();
+        ch.wind_impulse = [0.0; 3];
+        ch.collisions = 0;
+        ch.crossings = 0;
+        for (li, (x, v)) in xs.iter_mut().zip(vs.iter_mut()).enumerate() {
+            (*x, *v) = self.particle(first + li, *x, *v, ch);
+        }
+    }
+
+    /// Position and velocity of particle `i` (at `x0`, moving at `v0`) after the sub-step.
+    fn particle(&self, i: usize, x0: Vec3, v0: Vec3, ch: &mut Chunk) -> (Vec3, Vec3) {
+        let mut v = match self.inflow {
+            Some((u, s_end, v_amb)) if x0.dot(u) < s_end => v_amb,
+            _ => v0 + self.accels[i] * self.dts,
+        };
+        let mut x1 = x0 + v * self.dts;
+        let sheet = &self.sheet;
+        if !sheet.grid.is_empty() {
+            // A move the sheet did not stop was just checked; a stopped one is checked again.
+            let crossed = sheet.stop(x0, &mut x1, &mut v, ch) && sheet.any_crossing(x0, x1);
+            ch.crossings += crossed as u64;
+        }
+        (x1, v)
+    }
+}
+
+/// The sensor sheet of one sub-step as the distance check (5.2) sees it: the grid of the sensors
+/// at the end of the sub-step, their positions and normals at its start and end, their velocities
+/// and patch radii, how far from a move's end a sensor whose patch the move passes can lie beyond
+/// the move's length, the wind particles' mass and the offset at which a stopped particle is put
+/// back.
+struct Sheet<'a> {
+    grid: &'a NeighbourGrid,
+    x0: &'a [Vec3],
+    x1: &'a [Vec3],
+    n0: &'a [Vec3],
+    n1: &'a [Vec3],
+    velocities: &'a [Vec3],
+    patch: &'a [f32],
+    reach: f32,
+    mass_kg: f32,
+    offset: f32,
+}
+
+impl Sheet<'_> {
+    /// Stops a particle that moves from `x0` to `*x1` at `*v` where it would cross the sheet,
+    /// removes its normal velocity relative to the sensor and records the impulse in `ch`; returns
+    /// whether it did.
+    fn stop(&self, x0: Vec3, x1: &mut Vec3, v: &mut Vec3, ch: &mut Chunk) -> bool {
+        let mut corrected = false;
+        // Up to three passes: a correction against one sensor may meet another's plane.
+        for _ in 0..3 {
+            let Some((k, (d0, d1))) = self.first_crossing(x0, *x1) else {
+                break;
+            };
+            let nk = self.n1[k];
+            *x1 += (self.offset.copysign(d0) - d1) * nk;
+            let vn = (*v - self.velocities[k]).dot(nk);
+            if vn * d0 < 0.0 {
+                let dv = -vn * nk;
+                *v += dv;
+                ch.impulses.push((k as u32, -self.mass_kg * dv));
+                for c in 0..3 {
+                    ch.wind_impulse[c] += (self.mass_kg * dv[c]) as f64;
+                }
+            }
+            ch.collisions += 1;
+            corrected = true;
+        }
+        corrected
+    }
+
+    /// The first sensor (in grid order) whose patch the move from `x0` to `x1` passes through,
+    /// with the signed distances [`crossing`] returns.
+    fn first_crossing(&self, x0: Vec3, x1: Vec3) -> Option<(usize, (f32, f32))> {
+        let mut hit = None;
+        self.grid
+            .for_each_range(x1, self.reach + (x1 - x0).length(), |s, e| {
+                for &k in &self.grid.sorted[s..e] {
+                    let k = k as usize;
+                    if hit.is_none() {
+                        hit = self.crossing(k, x0, x1).map(|c| (k, c));
                     }
-                    xs[li] = x1;
-                    vs[li] = v;
                 }
             });
+        hit
+    }
+
+    /// Whether the move from `x0` to `x1` passes through any sensor's patch.
+    fn any_crossing(&self, x0: Vec3, x1: Vec3) -> bool {
+        let mut crossed = false;
+        self.grid
+            .for_each_range(x1, self.reach + (x1 - x0).length(), |s, e| {
+                for &k in &self.grid.sorted[s..e] {
+                    crossed |= self.crossing(k as usize, x0, x1).is_some();
+                }
+            });
+        crossed
+    }
+
+    /// [`crossing`] of the move from `x0` to `x1` against sensor `k`.
+    fn crossing(&self, k: usize, x0: Vec3, x1: Vec3) -> Option<(f32, f32)> {
+        crossing(
+            x0,
+            x1,
+            self.x0[k],
+            self.x1[k],
+            self.n0[k],
+            self.n1[k],
+            self.patch[k],
+        )
     }
 }
