@@ -21,11 +21,13 @@ pub struct FlyArgs {
     /// WebSocket URL of the server.
     #[arg(long, default_value = "ws://127.0.0.1:8080/ws")]
     pub url: String,
+    /// Room to join (festival, thesis-single, ...; the server's welcome lists them).
     #[arg(long, default_value = "festival")]
     pub room: String,
     /// Name shown above your kite.
     #[arg(long, default_value = "terminal")]
     pub name: String,
+    /// Passcode of a room that has one (the server's --passcode ROOM=CODE).
     #[arg(long)]
     pub passcode: Option<String>,
 }
@@ -169,8 +171,35 @@ struct View {
     snapshots: u64,
     rate_hz: f64,
     last_error: Option<String>,
-    last_event: Option<String>,
+    events: EventLog,
     last_input: Input,
+}
+
+/// How long an event line stays on screen, and how many are shown at once.
+const EVENT_SHOWN_FOR: Duration = Duration::from_secs(8);
+const EVENTS_SHOWN: usize = 3;
+
+/// The room's recent events, newest last; a line goes when it is older than
+/// [`EVENT_SHOWN_FOR`] or when [`EVENTS_SHOWN`] newer ones came after it.
+#[derive(Default)]
+struct EventLog {
+    lines: std::collections::VecDeque<(Instant, String)>,
+}
+
+impl EventLog {
+    fn push(&mut self, at: Instant, line: String) {
+        self.lines.push_back((at, line));
+        while self.lines.len() > EVENTS_SHOWN {
+            self.lines.pop_front();
+        }
+    }
+
+    /// The lines still fresh at `now`, oldest first; stale ones are dropped.
+    fn fresh(&mut self, now: Instant) -> impl Iterator<Item = &str> {
+        self.lines
+            .retain(|(at, _)| now.saturating_duration_since(*at) < EVENT_SHOWN_FOR);
+        self.lines.iter().map(|(_, l)| l.as_str())
+    }
 }
 
 async fn fly(mut client: Client) -> anyhow::Result<()> {
@@ -216,14 +245,19 @@ async fn fly(mut client: Client) -> anyhow::Result<()> {
                     view.rate_hz = (view.snapshots - n0) as f64 / dt;
                     rate_window = (Instant::now(), view.snapshots);
                 }
-                draw(&client, &view)?;
+                draw(&client, &mut view)?;
             }
             // The next server message.
             msg = client.recv() => match msg? {
                 Incoming::Snapshot { .. } => view.snapshots += 1,
                 Incoming::Pong { rtt } => view.rtt = Some(rtt),
                 Incoming::BadSnapshot { error, .. } => view.last_error = Some(error.to_string()),
-                Incoming::Events(ev) => view.last_event = ev.last().map(describe_event),
+                Incoming::Events(ev) => {
+                    let now = Instant::now();
+                    for e in &ev {
+                        view.events.push(now, describe_event(e));
+                    }
+                }
                 Incoming::Error { code, message } => {
                     anyhow::bail!("the server refused: {code:?}: {message}")
                 }
@@ -246,6 +280,19 @@ fn describe_event(e: &kitefest_protocol::msg::Event) -> String {
     }
 }
 
+/// Where the pilot's hand is: downwind, height and across (Left/Right move it across).
+fn hand_line(hand: [f32; 3]) -> String {
+    let across = match hand[2] {
+        z if z > 0.05 => format!("{z:.1} m right"),
+        z if z < -0.05 => format!("{:.1} m left", -z),
+        _ => "centre".to_string(),
+    };
+    format!(
+        "hand           {across}, {:.1} m high, {:.1} m downwind",
+        hand[1], hand[0]
+    )
+}
+
 /// Elevation of the line at the hand over the horizontal, degrees (from the first control
 /// segment), and of the kite seen from the hand.
 fn line_angles_deg(k: &KiteState) -> (f64, f64) {
@@ -260,7 +307,7 @@ fn line_angles_deg(k: &KiteState) -> (f64, f64) {
     (at_hand, elevation(k.hand, k.position))
 }
 
-fn draw(client: &Client, view: &View) -> anyhow::Result<()> {
+fn draw(client: &Client, view: &mut View) -> anyhow::Result<()> {
     let mut out = std::io::stdout();
     let w = client.welcome();
     let mut lines = vec![format!(
@@ -282,8 +329,15 @@ fn draw(client: &Client, view: &View) -> anyhow::Result<()> {
                 info.map_or("", |i| i.color.as_str()),
                 state.kites.len()
             ));
-            lines.push(format!("height         {:8.2} m", k.position[1]));
-            lines.push(format!("line length    {:8.2} m", k.line_length_m));
+            lines.push(format!(
+                "kite height    {:8.2} m above the ground",
+                k.position[1]
+            ));
+            lines.push(format!(
+                "line out       {:8.2} m from hand to kite",
+                k.line_length_m
+            ));
+            lines.push(hand_line(k.hand));
             lines.push(format!("tension        {:8.1} N", k.tension_hand_n));
             lines.push(format!(
                 "line angle     {at_hand:8.1} deg at the hand, kite at {to_kite:.1} deg"
@@ -309,8 +363,9 @@ fn draw(client: &Client, view: &View) -> anyhow::Result<()> {
         i.hand_velocity.map_or(0.0, |v| v[2]),
         i.tug
     ));
-    if let Some(e) = &view.last_event {
-        lines.push(format!("last event     {e}"));
+    for (n, e) in view.events.fresh(Instant::now()).enumerate() {
+        let label = if n == 0 { "events" } else { "" };
+        lines.push(format!("{label:<15}{e}"));
     }
     if let Some(e) = &view.last_error {
         lines.push(format!("last error     {e}"));
@@ -343,6 +398,35 @@ mod tests {
         assert_eq!(now.tug, 1.0);
         let later = c.input(t0 + HOLD + TUG);
         assert_eq!((later.reel_rate_m_s, later.tug), (0.0, 0.0));
+    }
+
+    #[test]
+    fn event_lines_go_when_stale_or_pushed_out() {
+        let t0 = Instant::now();
+        let mut log = EventLog::default();
+        log.push(t0, "a".into());
+        log.push(t0 + Duration::from_secs(5), "b".into());
+        let now: Vec<String> = log
+            .fresh(t0 + Duration::from_secs(6))
+            .map(String::from)
+            .collect();
+        assert_eq!(now, ["a", "b"]);
+        let later: Vec<String> = log
+            .fresh(t0 + EVENT_SHOWN_FOR + Duration::from_secs(1))
+            .map(String::from)
+            .collect();
+        assert_eq!(later, ["b"], "the 9 s old line is gone");
+        for n in 0..5 {
+            log.push(t0 + Duration::from_secs(6), format!("{n}"));
+        }
+        assert_eq!(log.fresh(t0 + Duration::from_secs(7)).count(), EVENTS_SHOWN);
+    }
+
+    #[test]
+    fn the_hand_line_says_which_side() {
+        assert!(hand_line([0.0, 1.0, -2.0]).contains("2.0 m left"));
+        assert!(hand_line([0.0, 1.0, 1.5]).contains("1.5 m right"));
+        assert!(hand_line([0.0, 1.0, 0.0]).contains("centre"));
     }
 
     #[test]

@@ -7,6 +7,7 @@ mod bench;
 mod bots;
 mod client;
 mod fly;
+mod scene_arg;
 mod serve;
 mod sim_cmd;
 
@@ -53,8 +54,72 @@ fn main() -> std::process::ExitCode {
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", error_chain(&e));
             std::process::ExitCode::FAILURE
         }
+    }
+}
+
+/// The error and its causes joined by ": ", each said once: a library error that prints its
+/// source in its own message (tungstenite's `IO error: Connection refused (os error 111)` over
+/// the io error itself) would otherwise name the OS error twice.
+fn error_chain(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if out.contains(&text) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&text);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::error_chain;
+    use clap::CommandFactory;
+
+    /// Every option of every subcommand, with the names of those without a help line.
+    fn undocumented(cmd: &clap::Command, path: &str, out: &mut Vec<String>) {
+        for arg in cmd.get_arguments() {
+            let id = arg.get_id().as_str();
+            if id == "help" || id == "version" {
+                continue;
+            }
+            if arg
+                .get_help()
+                .is_none_or(|h| h.to_string().trim().is_empty())
+            {
+                out.push(format!("{path} --{id}"));
+            }
+        }
+        for sub in cmd.get_subcommands() {
+            undocumented(sub, &format!("{path} {}", sub.get_name()), out);
+        }
+    }
+
+    #[test]
+    fn every_option_of_every_subcommand_has_a_help_line() {
+        let mut missing = Vec::new();
+        undocumented(&super::Cli::command(), "kitefest", &mut missing);
+        assert!(missing.is_empty(), "options without help: {missing:?}");
+    }
+
+    #[test]
+    fn an_os_error_repeated_by_its_wrapper_is_said_once() {
+        let io = std::io::Error::from(std::io::ErrorKind::ConnectionRefused);
+        let text = io.to_string();
+        let wrapped = anyhow::Error::new(tokio_tungstenite::tungstenite::Error::Io(io))
+            .context("connecting to ws://127.0.0.1:9/ws");
+        let chain = error_chain(&wrapped);
+        assert_eq!(chain.matches(&text).count(), 1, "{chain}");
+        assert!(
+            chain.starts_with("connecting to ws://127.0.0.1:9/ws: "),
+            "{chain}"
+        );
     }
 }

@@ -1,6 +1,6 @@
 //! `kitefest serve` (the default command): the festival server on one address.
 
-use std::io::Write;
+use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 
 use anyhow::Context;
@@ -97,8 +97,10 @@ impl ServeArgs {
 }
 
 pub fn run(args: ServeArgs) -> anyhow::Result<()> {
+    // Colour codes only for a terminal: a log written to a file or a pipe stays plain text.
     let _ = tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
         )
@@ -107,6 +109,18 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
     if !config.web_dir.join("index.html").is_file() {
         tracing::warn!(dir = %config.web_dir.display(), "no index.html in the web directory: `/` will answer 404");
     }
+    // The address first: a busy port fails before any room opens or logs.
+    let listener = std::net::TcpListener::bind(&args.addr).map_err(|e| {
+        let hint = if e.kind() == std::io::ErrorKind::AddrInUse {
+            "; another program uses it: choose another with --addr, for example --addr 127.0.0.1:0"
+        } else {
+            ""
+        };
+        anyhow::anyhow!("cannot listen on {} (--addr): {e}{hint}", args.addr)
+    })?;
+    listener
+        .set_nonblocking(true)
+        .context("making the listening socket non-blocking")?;
     // The festival opens before the URL is printed: a missing scene fails here.
     let server = kitefest_server::http::Server::new(config)?;
     let rooms = server.rooms().join(", ");
@@ -115,20 +129,16 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
         .build()
         .context("starting the runtime")?;
     runtime.block_on(async move {
-        let listener = tokio::net::TcpListener::bind(&args.addr).await.map_err(|e| {
-            let hint = if e.kind() == std::io::ErrorKind::AddrInUse {
-                "; another program uses it: choose another with --addr, for example --addr 127.0.0.1:0"
-            } else {
-                ""
-            };
-            anyhow::anyhow!("cannot listen on {} (--addr): {e}{hint}", args.addr)
-        })?;
+        let listener = tokio::net::TcpListener::from_std(listener)?;
         let addr = listener.local_addr()?;
         // Whoever reads the first line may close stdout afterwards: write errors do not matter.
         let mut out = std::io::stdout().lock();
         let _ = writeln!(out, "kitefest listening on http://{addr}/");
         let _ = out.flush();
-        let _ = writeln!(out, "open http://{addr}/ in a browser to fly (rooms: {rooms})");
+        let _ = writeln!(
+            out,
+            "open http://{addr}/ in a browser to fly (rooms: {rooms})"
+        );
         let _ = out.flush();
         drop(out);
         server.serve(listener, shutdown_signal()).await?;

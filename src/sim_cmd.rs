@@ -14,8 +14,7 @@ use serde_json::json;
 
 #[derive(clap::Args)]
 pub struct SimArgs {
-    /// Scene file (TOML), e.g. server/scenes/thesis-single-table.toml.
-    #[arg(long)]
+    #[arg(long, help = crate::scene_arg::HELP)]
     pub scene: std::path::PathBuf,
     /// Pilots' input timeline (TOML, see docs/scenes.md "Input timelines"), applied as a
     /// room applies its pilots' messages.
@@ -73,7 +72,7 @@ pub fn run(a: SimArgs) -> anyhow::Result<()> {
         a.seconds.is_finite() && a.seconds > 0.0,
         "--seconds must be positive"
     );
-    let scene = Scene::from_file(&a.scene)?;
+    let scene = crate::scene_arg::load(&a.scene)?;
     let mut world = World::from_scene(&scene);
     let mut player = match &a.input {
         Some(p) => Some(InputScript::from_file(p)?.player(&world)?),

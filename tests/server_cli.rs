@@ -83,9 +83,42 @@ fn serve_prints_its_url_first_and_refuses_a_port_in_use() {
         err.contains("--addr") && err.contains(addr),
         "stderr: {err}"
     );
+    // It fails before any room opens.
+    assert!(!err.contains("room opened"), "stderr: {err}");
+    // The OS error is said once.
+    let os = err.matches("os error").count();
+    assert_eq!(os, 1, "stderr: {err}");
 
     child.kill().expect("kill");
     let _ = child.wait();
+}
+
+#[test]
+fn a_log_written_to_a_pipe_has_no_colour_codes() {
+    let dir = scenes();
+    let mut child = kitefest()
+        .args(["serve", "--addr", "127.0.0.1:0", "--scene-dir"])
+        .arg(&dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn kitefest serve");
+    let mut log = String::new();
+    let mut reader = BufReader::new(child.stderr.take().expect("stderr"));
+    while !log.contains("room opened") {
+        let mut line = String::new();
+        if reader.read_line(&mut line).expect("log line") == 0 {
+            break;
+        }
+        log.push_str(&line);
+    }
+    child.kill().expect("kill");
+    let _ = child.wait();
+    assert!(log.contains("room opened"), "log: {log}");
+    assert!(
+        !log.contains('\u{1b}'),
+        "ANSI codes in a piped log: {log:?}"
+    );
 }
 
 #[test]

@@ -19,6 +19,7 @@ pub struct AeroArgs {
     /// `sph`.
     #[arg(long, default_value = "plate")]
     pub aero: String,
+    /// Wind speed, uniform, m/s.
     #[arg(long, default_value_t = 8.0)]
     pub wind: f64,
     /// Sensors per side (thesis: 13).
@@ -47,6 +48,7 @@ pub struct AeroArgs {
     /// SPH: simulated seconds (the force is averaged over the last 60 %).
     #[arg(long, default_value_t = 1.5)]
     pub seconds: f64,
+    /// Print the result as one JSON object.
     #[arg(long)]
     pub json: bool,
 }

@@ -14,7 +14,7 @@ use super::plot::{self, Marker, Series, XyChart, PALETTE};
 
 #[derive(clap::Args)]
 pub struct FlightArgs {
-    #[arg(long, default_value = "server/scenes/thesis-single.toml")]
+    #[arg(long, default_value = "thesis-single", help = crate::scene_arg::HELP)]
     pub scene: PathBuf,
     /// Wind speed at the reference height, m/s.
     #[arg(long, default_value_t = 8.0)]
@@ -34,6 +34,7 @@ pub struct FlightArgs {
     /// Seconds to average over.
     #[arg(long, default_value_t = 20.0)]
     pub average: f64,
+    /// Print the result as one JSON object.
     #[arg(long)]
     pub json: bool,
 }
@@ -48,7 +49,7 @@ fn parse_aero(s: &str) -> anyhow::Result<AeroModel> {
 }
 
 pub fn run(a: FlightArgs) -> anyhow::Result<()> {
-    let scene = Scene::from_file(&a.scene)?;
+    let scene = crate::scene_arg::load(&a.scene)?;
     anyhow::ensure!(
         !scene.kites.is_empty(),
         "scene {} has no kite",

@@ -14,6 +14,7 @@ pub struct LineArgs {
     /// Time step, s (a fraction like 1/60 is accepted).
     #[arg(long, default_value = "0.01")]
     pub dt: String,
+    /// Segments of the line (count; the segment length is the line's length over it).
     #[arg(long, default_value_t = 40)]
     pub segments: usize,
     /// catenary, mode, load or swing.

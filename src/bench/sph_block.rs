@@ -33,6 +33,7 @@ pub struct SphBlockArgs {
     /// Fixed time step, s.
     #[arg(long, default_value_t = 0.0005)]
     pub dt_s: f32,
+    /// Steps to time (after one untimed step), each of --dt-s seconds.
     #[arg(long, default_value_t = 100)]
     pub steps: usize,
     /// Print one JSON object.

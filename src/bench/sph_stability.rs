@@ -19,12 +19,16 @@ pub struct SphStabilityArgs {
     /// Sub-steps per world step; omitted: the wind's own CFL choice.
     #[arg(long)]
     pub substeps: Option<u32>,
+    /// Artificial sound speed of the wind's equation of state, m/s.
     #[arg(long, default_value_t = 16.0)]
     pub sound_speed: f64,
+    /// Ambient wind speed at the reference height, m/s.
     #[arg(long, default_value_t = 8.0)]
     pub wind: f64,
+    /// Simulated seconds of each run.
     #[arg(long, default_value_t = 0.5)]
     pub seconds: f64,
+    /// Print the result as one JSON object.
     #[arg(long)]
     pub json: bool,
 }

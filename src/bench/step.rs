@@ -9,15 +9,14 @@ use std::time::Instant;
 
 use kitefest_server::experiments::sph_block::cpu_s;
 use kitefest_server::sim::world::STAGES;
-use kitefest_server::sim::{Scene, World};
+use kitefest_server::sim::World;
 use serde_json::json;
 
 use crate::sim_cmd::percentiles_ms;
 
 #[derive(clap::Args)]
 pub struct StepArgs {
-    /// Scene file (TOML).
-    #[arg(long)]
+    #[arg(long, help = crate::scene_arg::HELP)]
     pub scene: std::path::PathBuf,
     /// Simulated seconds to time (after the warm-up).
     #[arg(long, default_value_t = 20.0)]
@@ -59,7 +58,7 @@ pub fn run(a: StepArgs) -> anyhow::Result<()> {
         a.warmup.is_finite() && a.warmup >= 0.0,
         "--warmup must be zero or positive"
     );
-    let mut scene = Scene::from_file(&a.scene)?;
+    let mut scene = crate::scene_arg::load(&a.scene)?;
     if a.sph_all {
         scene.sph.active_downstream_m = f32::INFINITY;
     }

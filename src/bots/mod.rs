@@ -21,6 +21,7 @@ pub struct BotsArgs {
     /// WebSocket URL of the server; loopback hosts only.
     #[arg(long, default_value = "ws://127.0.0.1:8080/ws")]
     pub url: String,
+    /// Room to join (festival, thesis-single, ...; the server's welcome lists them).
     #[arg(long, default_value = "festival")]
     pub room: String,
     /// Number of clients.
@@ -32,6 +33,7 @@ pub struct BotsArgs {
     /// How many of the clients are pilots (the rest are spectators); default: all, up to 16.
     #[arg(long)]
     pub pilots: Option<usize>,
+    /// Passcode of a room that has one (the server's --passcode ROOM=CODE).
     #[arg(long)]
     pub passcode: Option<String>,
     /// Print the summary as JSON instead of a table.
