@@ -87,6 +87,7 @@ impl Client {
             room: p.room.clone(),
             passcode: p.passcode.clone(),
             role: p.role,
+            color: None,
         };
         ws.send(Message::binary(codec::encode_client(&hello)))
             .await?;

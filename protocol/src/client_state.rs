@@ -147,6 +147,7 @@ mod tests {
                 sph_wind: false,
                 ranges: QuantRanges::default(),
                 rooms: vec![],
+                room_list: vec![],
             },
         }
     }

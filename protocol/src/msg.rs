@@ -32,6 +32,11 @@ pub enum ClientMsg {
         #[serde(default)]
         passcode: Option<String>,
         role: Role,
+        /// Colour the pilot asks for its kite, `#rrggbb` (kept by the browser across rejoins);
+        /// the server uses it when valid (see [`crate::strict::valid_color`]), else assigns
+        /// one. Nil or absent: none.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        color: Option<String>,
     },
     /// String-pull input of a pilot; applied at the room's next tick. Ignored from spectators.
     Input(Input),
@@ -102,6 +107,20 @@ pub struct RoomInfo {
     pub ranges: crate::quant::QuantRanges,
     /// Other rooms of this server, for the room picker.
     pub rooms: Vec<String>,
+    /// The same rooms with what a picker shows of them: description and SPH wind. Absent from
+    /// an older server (then empty); not sent when empty.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub room_list: Vec<RoomListing>,
+}
+
+/// One room of the server as the room picker shows it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RoomListing {
+    pub name: String,
+    /// The scene's one-line description.
+    pub description: String,
+    /// True when the room runs SPH wind (its snapshots carry wind particles).
+    pub sph_wind: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

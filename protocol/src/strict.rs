@@ -42,6 +42,13 @@ fn role(s: Str) -> Result<Role, String> {
     }
 }
 
+/// True for a CSS colour `#rrggbb` (six hex digits, either case), the one form a hello's
+/// `color` may take.
+pub fn valid_color(c: &str) -> bool {
+    let b = c.as_bytes();
+    b.len() == 7 && b[0] == b'#' && b[1..].iter().all(u8::is_ascii_hexdigit)
+}
+
 /// Every field any client message has, each with its wire type; `None`: absent.
 #[derive(Default)]
 struct Fields {
@@ -51,6 +58,7 @@ struct Fields {
     room: Option<Str>,
     passcode: Option<Option<Str>>,
     role: Option<Str>,
+    color: Option<Option<Str>>,
     seq: Option<u32>,
     hand_target: Option<Option<[f32; 3]>>,
     hand_velocity: Option<Option<[f32; 3]>>,
@@ -93,6 +101,7 @@ impl<'de> Visitor<'de> for MsgVisitor {
                 "room" => put(m, &mut f.room, &key)?,
                 "passcode" => put(m, &mut f.passcode, &key)?,
                 "role" => put(m, &mut f.role, &key)?,
+                "color" => put(m, &mut f.color, &key)?,
                 "seq" => put(m, &mut f.seq, &key)?,
                 "hand_target" => put(m, &mut f.hand_target, &key)?,
                 "hand_velocity" => put(m, &mut f.hand_velocity, &key)?,
@@ -124,6 +133,9 @@ impl Fields {
                 room: need(self.room, "room", k)?.0,
                 passcode: self.passcode.flatten().map(|s| s.0),
                 role: role(need(self.role, "role", k)?)?,
+                // A colour the server cannot use is no reason to refuse the pilot: it gets an
+                // assigned one, as without the key.
+                color: self.color.flatten().map(|s| s.0).filter(|c| valid_color(c)),
             },
             "input" => ClientMsg::Input(Input {
                 seq: need(self.seq, "seq", k)?,
@@ -175,6 +187,7 @@ mod tests {
                 room: "festival".into(),
                 passcode: Some("x".into()),
                 role: Role::Spectator,
+                color: Some("#12abEF".into()),
             },
             ClientMsg::Input(Input {
                 seq: 3,
@@ -294,5 +307,28 @@ mod tests {
                 ..
             }
         ));
+    }
+
+    #[test]
+    fn hello_color_is_kept_only_as_rrggbb() {
+        use serde_json::json;
+        let color = |c: serde_json::Value| match decode_client(&mp(json!({"type": "hello",
+            "version": 1, "name": "a", "room": "festival", "role": "pilot", "color": c})))
+        .expect("a bad colour does not refuse the hello")
+        {
+            ClientMsg::Hello { color, .. } => color,
+            other => panic!("not a hello: {other:?}"),
+        };
+        assert_eq!(color(json!("#3a86FF")).as_deref(), Some("#3a86FF"));
+        for bad in ["3a86ff", "#3a86f", "#3a86ff0", "#3g86ff", "red", "#", ""] {
+            assert_eq!(color(json!(bad)), None, "{bad:?} is not #rrggbb");
+        }
+        assert_eq!(color(json!(null)), None);
+        // A colour of the wrong type is a malformed hello, as for every other key.
+        assert!(
+            decode_client(&mp(json!({"type": "hello", "version": 1, "name": "a",
+            "room": "festival", "role": "pilot", "color": 7})))
+            .is_err()
+        );
     }
 }

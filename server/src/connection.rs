@@ -287,6 +287,7 @@ async fn run(conn: &mut Conn, ctx: &ConnContext, peer: IpAddr) -> Result<Ended, 
         room,
         passcode,
         role,
+        color,
     } = hello
     else {
         return Err(close(
@@ -341,6 +342,7 @@ async fn run(conn: &mut Conn, ctx: &ConnContext, peer: IpAddr) -> Result<Ended, 
             name: name.clone(),
             role,
             passcode: passcode.clone(),
+            color: color.clone(),
             link: ChannelLink {
                 frames: frames_tx,
                 kick: Some(kick_tx),

@@ -18,7 +18,7 @@ use bytes::Bytes;
 use glam::Vec3;
 use kitefest_protocol::codec::encode_server;
 use kitefest_protocol::msg::{
-    ErrorCode, Event, Input, KiteInfo, Role, RoomInfo, ServerMsg, Snapshot, Welcome,
+    ErrorCode, Event, Input, KiteInfo, Role, RoomInfo, RoomListing, ServerMsg, Snapshot, Welcome,
 };
 use kitefest_protocol::quant::{QuantRanges, QuantState};
 use kitefest_protocol::{KiteId, PlayerId, Tick, PROTOCOL_VERSION};
@@ -70,6 +70,8 @@ pub struct RoomSetup {
     pub limits: Limits,
     /// Names of all rooms of the server, for the welcome's room picker.
     pub rooms: Vec<String>,
+    /// The same rooms with their descriptions and whether they run SPH wind, for the picker.
+    pub room_list: Vec<RoomListing>,
     /// Threads of the room's own rayon pool, the room thread being one of them (1: the step
     /// runs on the room thread alone); 0: the process-wide rayon pool.
     pub physics_threads: usize,
@@ -83,6 +85,8 @@ pub struct JoinRequest<L> {
     pub name: String,
     pub role: Role,
     pub passcode: Option<String>,
+    /// Colour asked for the pilot's kite (`#rrggbb`); used when valid, else one is assigned.
+    pub color: Option<String>,
     pub link: L,
 }
 
@@ -260,7 +264,10 @@ impl<L: ClientLink> RoomCore<L> {
                 }
                 Some(match self.setup.policy {
                     PilotPolicy::NewKite => {
-                        let color = free_color(&self.world, req.player_id as usize);
+                        let color = match req.color.as_deref() {
+                            Some(c) if kitefest_protocol::strict::valid_color(c) => c,
+                            _ => free_color(&self.world, req.player_id as usize),
+                        };
                         self.world.add_pilot_kite(&name, color)
                     }
                     PilotPolicy::SceneKite => {
@@ -568,6 +575,7 @@ impl<L: ClientLink> RoomCore<L> {
             sph_wind: self.world.has_sph_wind(),
             ranges: self.ranges.clone(),
             rooms: self.setup.rooms.clone(),
+            room_list: self.setup.room_list.clone(),
         }
     }
 

@@ -75,6 +75,7 @@ fn setup(server_kites: usize, passcode: Option<&str>) -> RoomSetup {
         snapshot_hz: 30.0,
         limits: Limits::default(),
         rooms: vec!["festival".into()],
+        room_list: Vec::new(),
         physics_threads: 1,
         close_when_idle: None,
     }
@@ -91,6 +92,7 @@ fn join(room: &mut RoomCore<FakeLink>, id: u32, role: Role, link: &FakeLink) -> 
         name: format!("p{id}"),
         role,
         passcode: None,
+        color: None,
         link: link.clone(),
     };
     room.join(req).expect("joined").kite_id
@@ -342,6 +344,7 @@ fn a_wrong_or_missing_passcode_is_refused() {
             name: "x".into(),
             role: Role::Pilot,
             passcode: code.map(String::from),
+            color: None,
             link,
         };
         r.join(req).map(|_| ()).map_err(|e| e.code)
@@ -472,4 +475,37 @@ fn a_pilot_reeling_in_two_centimetre_segments_at_full_rate_keeps_the_room_runnin
     // the room keeps its shortest line (a few metres); the kite never reaches the hand
     assert!(end < 0.25 * start, "reeled in: {start} -> {end} m");
     assert_eq!(link.kicked(), None, "the pilot is still connected");
+}
+
+#[test]
+fn a_pilot_gets_the_colour_it_asks_for_when_it_is_rrggbb() {
+    let (mut r, _) = room(1);
+    let mut join_with = |id: u32, color: &str| {
+        let req = JoinRequest {
+            player_id: id,
+            name: format!("p{id}"),
+            role: Role::Pilot,
+            passcode: None,
+            color: Some(color.into()),
+            link: FakeLink::new(10),
+        };
+        let welcome = r.join(req).expect("joined");
+        let kite = welcome.kite_id.expect("a pilot's kite");
+        welcome
+            .room
+            .kites
+            .iter()
+            .find(|k| k.id == kite)
+            .expect("own kite in the welcome")
+            .color
+            .clone()
+    };
+    assert_eq!(join_with(2, "#123abc"), "#123abc");
+    // Not `#rrggbb`: a palette colour, as without a request.
+    let assigned = join_with(3, "blue");
+    assert_ne!(assigned, "blue");
+    assert!(
+        kitefest_protocol::strict::valid_color(&assigned),
+        "{assigned}"
+    );
 }

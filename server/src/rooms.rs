@@ -4,7 +4,7 @@ use std::collections::HashMap;
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::{Arc, Mutex};
 
-use kitefest_protocol::msg::ErrorCode;
+use kitefest_protocol::msg::{ErrorCode, RoomListing};
 use kitefest_protocol::PlayerId;
 
 use crate::config::{ServerConfig, FESTIVAL};
@@ -88,6 +88,27 @@ impl Rooms {
             .iter()
             .filter(|r| self.scene_path(r).is_file())
             .cloned()
+            .collect()
+    }
+
+    /// The available rooms with their scenes' descriptions and whether they run SPH wind, for
+    /// the room picker. A scene that does not parse is listed with its error as description
+    /// (joining it gives the same error).
+    pub fn room_list(&self) -> Vec<RoomListing> {
+        self.available()
+            .into_iter()
+            .map(|name| match Scene::from_file(&self.scene_path(&name)) {
+                Ok(scene) => RoomListing {
+                    description: scene.description.clone(),
+                    sph_wind: scene.kites.iter().any(|k| k.aero == AeroModel::Sph),
+                    name,
+                },
+                Err(e) => RoomListing {
+                    description: format!("cannot be opened: {e}"),
+                    sph_wind: false,
+                    name,
+                },
+            })
             .collect()
     }
 
@@ -175,6 +196,7 @@ impl Rooms {
             snapshot_hz: self.config.snapshot_hz,
             limits: self.config.limits.clone(),
             rooms: self.available(),
+            room_list: self.room_list(),
             close_when_idle: (room != self.default_room())
                 .then_some(self.config.limits.room_idle_close),
             physics_threads: if festival_like {
