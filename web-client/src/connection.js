@@ -3,15 +3,16 @@
 
 import { decode, encode } from '@msgpack/msgpack';
 
-/** Must equal the server's protocol version; a mismatch is refused with an error message. */
-export const PROTOCOL_VERSION = 1;
+/** Protocol versions this page speaks, newest first. A server that refuses the newest
+ * (`version_mismatch`) is asked again with the next; version 2 adds the `view` message. */
+export const PROTOCOL_VERSIONS = [2, 1];
 /** Seconds between pings. */
 const PING_PERIOD_S = 1;
 
 export class Connection {
   /**
    * @param url     ws:// or wss:// URL of /ws
-   * @param hello   { name, room, role, passcode }
+   * @param hello   { version, name, room, role, passcode, color, resumeToken }
    * @param handlers { onWelcome, onSnapshot, onEvents, onError, onClose, onPong }
    */
   constructor(url, hello, handlers) {
@@ -26,14 +27,18 @@ export class Connection {
     this.ws = new WebSocket(url);
     this.ws.binaryType = 'arraybuffer';
     this.ws.onopen = () => {
-      this.send({
+      const msg = {
         type: 'hello',
-        version: PROTOCOL_VERSION,
+        version: hello.version,
         name: hello.name,
         room: hello.room,
         passcode: hello.passcode || null,
         role: hello.role,
-      });
+      };
+      // Optional keys only when set, so that an older server sees the hello it knows.
+      if (hello.color) msg.color = hello.color;
+      if (hello.resumeToken) msg.resume_token = hello.resumeToken;
+      this.send(msg);
       this.pingTimer = setInterval(() => this.ping(), PING_PERIOD_S * 1000);
       this.ping();
     };
@@ -96,6 +101,11 @@ export class Connection {
       reel_rate_m_s: inp.reelRateMS,
       tug: inp.tug,
     });
+  }
+
+  /** Where the camera looks (protocol v2): the server centres the snapshot's interest there. */
+  view(eye, target, fovDeg) {
+    this.send({ type: 'view', eye, target, fov_deg: fovDeg });
   }
 
   close() {

@@ -1,5 +1,6 @@
-// Heads-up display: the own kite's height, line length and tension, the wind, ping,
-// frame rate and the bandwidth received.
+// Heads-up display in words a guest reads at a glance: the kite's height above the ground,
+// how much line is out (from the hand to the kite), the pull on the line at the hand, the
+// wind at 10 m, ping, frames per second and the bandwidth received.
 
 const $ = (id) => document.getElementById(id);
 
@@ -8,6 +9,7 @@ export class Hud {
     this.frames = 0;
     this.windowStartS = performance.now() / 1000;
     this.bytesAtWindowStart = 0;
+    /** Frames per second over the last full second (also read by the speed measurement). */
     this.fps = null;
     this.kbitS = null;
   }
@@ -22,12 +24,12 @@ export class Hud {
       this.windowStartS = nowS;
       this.bytesAtWindowStart = bytesReceived;
     }
-    set('hud-height', own ? `${own.position[1].toFixed(1)} m` : '–');
+    set('hud-height', own ? `${Math.max(own.position[1], 0).toFixed(1)} m` : '–');
     set('hud-line', own ? `${own.lineLengthM.toFixed(1)} m` : '–');
     set('hud-tension', own ? `${own.tensionHandN.toFixed(1)} N` : '–');
     set('hud-wind', wind ? `${Math.hypot(...wind).toFixed(1)} m/s` : '–');
     set('hud-ping', rttMs !== null ? `${rttMs.toFixed(0)} ms` : '–');
-    set('hud-fps', this.fps !== null ? `${this.fps.toFixed(0)} /s` : '–');
+    set('hud-fps', this.fps !== null ? `${this.fps.toFixed(0)}` : '–');
     set('hud-kbps', this.kbitS !== null ? `${this.kbitS.toFixed(0)} kbit/s` : '–');
   }
 }

@@ -1,8 +1,10 @@
-// kitefest browser client: joins a room (the festival as a pilot by default), draws the
-// field in perspective at the display rate, and sends the pilot's string-pull input.
+// kitefest browser client: joins a room (the one in the URL, else the festival, as a pilot),
+// draws the field in 3D at the display rate, and sends the pilot's string-pull input.
+// Name and colour are kept in localStorage across visits; the room is kept in the URL; a
+// resume token (when the server gives one) in sessionStorage, for the automatic reconnect.
 
-import { Camera, DEFAULT_FOV, SPH_FOV } from './camera.js';
-import { Connection } from './connection.js';
+import { CameraRig, DEFAULT_FOV, MODES, SPH_FOV } from './camera.js';
+import { Connection, PROTOCOL_VERSIONS } from './connection.js';
 import { Controls } from './controls.js';
 import { Hud } from './hud.js';
 import { SnapshotBuffer } from './interpolation.js';
@@ -14,15 +16,26 @@ const INPUT_HZ = 20;
 const IDLE_INPUT_S = 1;
 /** Seconds before reconnecting after the server closed the connection. */
 const RECONNECT_S = 2;
+/** At most this many view messages per second (protocol v2), and only when the camera moved. */
+const VIEW_HZ = 10;
 /** Refusals that the same hello would meet again: no automatic reconnect after these. */
 const REFUSALS = new Set(['version_mismatch', 'no_such_room', 'wrong_passcode', 'room_full', 'protocol', 'malformed', 'too_large', 'busy']);
+/** WebSocket close codes in words a guest understands. */
+const CLOSE_WORDS = {
+  1000: 'the server closed the connection',
+  1001: 'the server is restarting or going away',
+  1006: 'the connection to the server was lost',
+  1011: 'the server ran into a problem',
+  1012: 'the server is restarting',
+  1013: 'the server is busy',
+};
 
 const $ = (id) => document.getElementById(id);
 const params = new URLSearchParams(location.search);
 
 const app = {
   canvas: $('view'),
-  camera: new Camera(),
+  camera: new CameraRig(),
   buffer: new SnapshotBuffer(),
   hud: new Hud(),
   conn: null,
@@ -30,22 +43,38 @@ const app = {
   welcome: null,
   /** id -> KiteInfo (shape, colour, name): from the welcome and kite_added events. */
   kiteInfo: new Map(),
+  /** id -> "reconnecting" | "flying" (pilot_status events). */
+  pilotStatus: new Map(),
   ownKiteId: null,
-  rooms: [],
+  /** The name the server gave this client (welcome.name), else the one asked for. */
+  myName: null,
+  /** The protocol version to ask for next (the newest a server has not refused). */
+  version: Number(sessionStorage.getItem('kitefest.version')) || PROTOCOL_VERSIONS[0],
+  /** Connections opened, joins the user asked for (the first load, the join button), welcomes
+   * received and closes seen ([code, reason, error code]): the page's own state, tests read it. */
+  connects: 0,
+  joinsAsked: 0,
+  closes: [],
+  welcomes: 0,
   inputSeq: 0,
   lastInputS: 0,
   wasActive: false,
-  /** The pilot's hand at rest (where it was when the kite first appeared): drag offsets are
-   * added to it, and the hand goes back to it when the drag ends. */
+  /** The pilot's hand at rest (where it was when the kite first appeared): drag and key
+   * offsets are added to it, and the hand goes back to it when they end. */
   handRest: null,
-  /** True while the last input sent carried a drag target. */
-  wasDragging: false,
+  /** True while the last input sent carried a hand target. */
+  wasHandMoved: false,
   lastFrameS: performance.now() / 1000,
   /** Last error the server sent; shown until the next welcome. */
   lastError: null,
+  lastView: null,
+  lastViewS: 0,
+  /** Views sent (protocol v2). */
+  viewsSent: 0,
 };
-app.renderer = new Renderer(app.canvas);
+app.renderer = new Renderer(app.canvas, $('labels'), { antialias: params.get('aa') !== '0' });
 app.controls = new Controls(app.canvas);
+app.controls.bindButtons({ reelIn: $('reel-in'), reelOut: $('reel-out'), tug: $('tug') });
 // For the end-to-end test and for curious users in the console.
 window.kitefest = app;
 
@@ -63,60 +92,122 @@ function joinSettings() {
   };
 }
 
-function connect() {
+/** Opens the connection; `automatic` for a reconnect the user did not ask for, `fallback`
+ * for the same join asked again with an older protocol version. */
+function connect(automatic = false, fallback = false) {
   if (app.conn) app.conn.close();
   clearTimeout(app.reconnectTimer);
   const hello = joinSettings();
+  hello.version = app.version;
+  hello.color = localStorage.getItem('kitefest.color') || null;
+  hello.resumeToken = automatic ? sessionStorage.getItem(`kitefest.resume.${hello.room}`) : null;
   localStorage.setItem('kitefest.name', hello.name);
-  setStatus(`joining ${hello.room} as ${hello.role}…`);
+  setStatus(automatic ? `reconnecting to ${hello.room}…` : `joining ${hello.room}…`);
+  app.connects++;
+  if (!automatic && !fallback) app.joinsAsked++;
+  app.automatic = automatic;
   app.buffer.reset(60);
   app.welcome = null;
   app.kiteInfo.clear();
+  app.pilotStatus.clear();
   app.ownKiteId = null;
   app.handRest = null;
   app.lastError = null;
+  app.lastView = null;
   const conn = new Connection(wsUrl(), hello, {
     // A connection we replaced may still deliver a few messages: only the current one counts.
-    onWelcome: (w) => app.conn === conn && onWelcome(w),
+    onWelcome: (w) => app.conn === conn && onWelcome(w, hello),
     onSnapshot: (s) => app.conn === conn && onSnapshot(conn, s),
     onEvents: (e) => app.conn === conn && onEvents(e),
     onError: (e) => {
+      if (app.conn !== conn) return;
       app.lastError = e;
-      setStatus(`server: ${e.message || e.code}`, true);
+      if (e.code === 'version_mismatch' && nextVersion() !== null) return; // asked again on close
+      setStatus(e.message || e.code, true);
     },
     onClose: (code, reason, byUs) => {
       if (byUs || app.conn !== conn) return;
-      const why = reason || (app.lastError && app.lastError.message) || `code ${code}`;
-      if (app.lastError && REFUSALS.has(app.lastError.code)) {
-        setStatus(`refused: ${why}; change the settings and press join`, true);
-        const select = $('room');
-        if (![...select.options].some((o) => o.value === 'festival')) select.add(new Option('festival'));
+      const err = app.lastError;
+      app.closes.push([code, reason, err ? err.code : null]);
+      if (err && err.code === 'version_mismatch' && nextVersion() !== null) {
+        // An older server: ask again at once with the version before.
+        app.version = nextVersion();
+        connect(automatic, true);
         return;
       }
-      setStatus(`disconnected (${why}); reconnecting in ${RECONNECT_S} s`, true);
-      app.reconnectTimer = setTimeout(connect, RECONNECT_S * 1000);
+      // The error message is whole; a close reason may be cut to fit the close frame.
+      const why = (err && err.message) || reason || CLOSE_WORDS[code] || 'the connection closed';
+      if (err && REFUSALS.has(err.code)) {
+        setStatus(`${why}. Pick a room and press join.`, true);
+        const select = $('room');
+        if (![...select.options].some((o) => o.value === 'festival')) select.add(new Option('festival'));
+        showJoin(true);
+        return;
+      }
+      setStatus(`${why}; reconnecting in ${RECONNECT_S} s…`, true);
+      app.reconnectTimer = setTimeout(() => connect(true), RECONNECT_S * 1000);
     },
   });
   app.conn = conn;
 }
 
-function onWelcome(w) {
+function nextVersion() {
+  const i = PROTOCOL_VERSIONS.indexOf(app.version);
+  return i >= 0 && i + 1 < PROTOCOL_VERSIONS.length ? PROTOCOL_VERSIONS[i + 1] : null;
+}
+
+function onWelcome(w, hello) {
+  app.welcomes++;
   app.welcome = w;
   app.lastError = null;
+  sessionStorage.setItem('kitefest.version', String(app.version));
   app.ownKiteId = w.kite_id ?? null;
+  app.myName = w.name || hello.name;
   app.handRest = null;
   app.buffer.reset(w.tick_hz || 60);
   app.decoder = new SnapshotDecoder(w.room);
   app.kiteInfo.clear();
   for (const k of w.room.kites) app.kiteInfo.set(k.id, k);
-  app.camera.fovY = w.room.sph_wind ? SPH_FOV : DEFAULT_FOV;
+  const own = app.kiteInfo.get(app.ownKiteId);
+  if (own && own.color) localStorage.setItem('kitefest.color', own.color);
+  if (w.resume_token) sessionStorage.setItem(`kitefest.resume.${w.room.name}`, w.resume_token);
+  app.camera.pilotFov = w.room.sph_wind ? SPH_FOV : DEFAULT_FOV;
   app.camera.snapNext = true;
-  app.camera.update();
-  app.rooms = [...new Set([w.room.name, ...(w.room.rooms || [])])];
+  fillPicker(w.room);
+  // The room goes into the URL, so a reload or a shared link lands in the same room.
+  const url = new URL(location.href);
+  url.searchParams.set('room', w.room.name);
+  history.replaceState(null, '', url);
+  const who = app.ownKiteId === null ? `watching ${w.room.name}` : `${app.myName} in ${w.room.name}`;
+  $('who').textContent = who;
+  setStatus(`${w.room.name}: ${w.room.description || ''}${app.ownKiteId === null ? ' (watching)' : ''}`);
+  // An automatic reconnect leaves the picker as the user had it.
+  if (!app.automatic) showJoin(false);
+  if (!localStorage.getItem('kitefest.hinted') && app.ownKiteId !== null) $('hint').hidden = false;
+}
+
+/** Rooms with their descriptions and SPH wind (room_list), or bare names from older servers. */
+function fillPicker(room) {
+  const list = room.room_list && room.room_list.length
+    ? room.room_list
+    : [...new Set([room.name, ...(room.rooms || [])])].map((name) => ({ name, description: name === room.name ? room.description : '', sph_wind: name === room.name && room.sph_wind }));
+  app.rooms = list;
   const select = $('room');
-  select.replaceChildren(...app.rooms.map((r) => new Option(r, r, false, r === w.room.name)));
-  const who = app.ownKiteId === null ? 'watching' : `flying kite ${app.ownKiteId}`;
-  setStatus(`${w.room.name}: ${w.room.description || ''} (${who})`);
+  select.replaceChildren(...list.map((r) => new Option(`${r.name}${r.sph_wind ? ' (SPH wind)' : ''}`, r.name, false, r.name === room.name)));
+  select.value = room.name;
+  describeRoom();
+}
+
+function describeRoom() {
+  const r = (app.rooms || []).find((x) => x.name === $('room').value);
+  $('room-desc').textContent = r
+    ? `${r.description || 'no description'}${r.sph_wind ? ' · SPH wind: the air is simulated as particles around the kite' : ''}`
+    : '';
+}
+
+function showJoin(show) {
+  $('join').hidden = !show;
+  $('rooms-button').setAttribute('aria-expanded', String(show));
 }
 
 function onSnapshot(conn, msg) {
@@ -136,11 +227,15 @@ function onSnapshot(conn, msg) {
 function onEvents(msg) {
   for (const e of msg.events || []) {
     if (e.kind === 'kite_added') app.kiteInfo.set(e.kite.id, e.kite);
-    else if (e.kind === 'kite_removed') app.kiteInfo.delete(e.kite_id);
-    else if (e.kind === 'joined') setStatus(`${e.name} joined`);
+    else if (e.kind === 'kite_removed') {
+      app.kiteInfo.delete(e.kite_id);
+      app.pilotStatus.delete(e.kite_id);
+    } else if (e.kind === 'joined') setStatus(`${e.name} joined`);
+    else if (e.kind === 'pilot_status') app.pilotStatus.set(e.kite_id, e.status);
     else if (e.kind === 'kite_reset') {
       app.buffer.forgetBefore(e.kite_id, msg.tick);
-      setStatus(`kite ${e.kite_id} reset: ${e.reason}`);
+      const info = app.kiteInfo.get(e.kite_id);
+      setStatus(`${info ? info.name : `kite ${e.kite_id}`} started again: ${e.reason}`);
     }
   }
 }
@@ -154,7 +249,7 @@ function setStatus(text, error = false) {
 function sendInput(nowS, ownKite) {
   if (!app.conn || app.ownKiteId === null || !app.welcome) return;
   const c = app.controls;
-  const active = c.active(nowS);
+  const active = c.active();
   const due = nowS - app.lastInputS >= (active ? 1 / INPUT_HZ : IDLE_INPUT_S);
   // One more input right after the user lets go, so the server stops reeling at once.
   if (!due && !(app.wasActive && !active)) return;
@@ -162,21 +257,38 @@ function sendInput(nowS, ownKite) {
   app.lastInputS = nowS;
   if (ownKite && !app.handRest) app.handRest = ownKite.hand.slice();
   let handTarget = null;
-  if (c.dragOffset && app.handRest) {
-    handTarget = app.handRest.map((v, i) => v + c.dragOffset[i]);
-    app.wasDragging = true;
-  } else if (app.wasDragging && app.handRest) {
+  const offset = c.handOffset();
+  if (offset && app.handRest) {
+    handTarget = app.handRest.map((v, i) => v + offset[i]);
+    app.wasHandMoved = true;
+  } else if (app.wasHandMoved && app.handRest) {
     // Letting go brings the arm back to rest.
     handTarget = app.handRest;
-    app.wasDragging = false;
+    app.wasHandMoved = false;
   }
   app.conn.input({
     seq: ++app.inputSeq,
     handTarget,
     handVelocity: null,
-    reelRateMS: c.reelRateMS(nowS),
+    reelRateMS: c.reelRateMS(),
     tug: c.takeTug(),
   });
+}
+
+/** Protocol v2: tells the server where the camera looks, at most VIEW_HZ, when it moved. */
+function sendView(nowS) {
+  if (!app.conn || !app.welcome || !(app.welcome.version >= 2)) return;
+  if (nowS - app.lastViewS < 1 / VIEW_HZ) return;
+  const cam = app.camera;
+  const fovDeg = (cam.fovY * 180) / Math.PI;
+  const v = app.lastView;
+  const moved = !v || Math.hypot(...cam.eye.map((x, i) => x - v.eye[i])) > 0.05
+    || Math.hypot(...cam.target.map((x, i) => x - v.target[i])) > 0.05 || Math.abs(fovDeg - v.fovDeg) > 0.1;
+  if (!moved) return;
+  app.lastViewS = nowS;
+  app.lastView = { eye: cam.eye.slice(), target: cam.target.slice(), fovDeg };
+  app.conn.view(app.lastView.eye, app.lastView.target, fovDeg);
+  app.viewsSent++;
 }
 
 function frame() {
@@ -187,13 +299,32 @@ function frame() {
   const state = app.buffer.sample(nowS);
   const own = state && app.ownKiteId !== null ? state.kites.get(app.ownKiteId) : null;
   const focus = own || (state && state.kites.values().next().value) || null;
-  if (app.controls.zoomSteps) {
-    app.camera.zoom(app.controls.zoomSteps);
-    app.controls.zoomSteps = 0;
+  const c = app.controls;
+  if (c.cameraSwitches) {
+    for (; c.cameraSwitches > 0; c.cameraSwitches--) app.camera.setMode();
+    showCameraMode();
   }
-  if (focus) app.camera.follow(focus.hand, focus.position, dtS);
-  app.renderer.draw(app.camera, state, app.kiteInfo, app.ownKiteId);
+  if (c.forceToggles % 2) app.renderer.showForces = !app.renderer.showForces;
+  c.forceToggles = 0;
+  if (c.zoomSteps) {
+    app.camera.zoom(c.zoomSteps);
+    c.zoomSteps = 0;
+  }
+  const wind = app.welcome ? app.welcome.room.wind_m_s : [1, 0, 0];
+  const wl = Math.hypot(wind[0], wind[2]) || 1;
+  app.camera.update(dtS, focus, state, [wind[0] / wl, 0, wind[2] / wl]);
+  const n = app.buffer.states.length;
+  app.renderer.draw(app.camera, state, app.kiteInfo, app.ownKiteId, {
+    nowS,
+    status: app.pilotStatus,
+    windSpeed: Math.hypot(...wind),
+    prev: n >= 2 ? app.buffer.states[n - 2] : null,
+    newest: n >= 1 ? app.buffer.states[n - 1] : null,
+    tickHz: app.buffer.tickHz,
+  });
   sendInput(nowS, own);
+  sendView(nowS);
+  adaptResolution();
   app.hud.update(nowS, {
     own,
     wind: app.welcome ? app.welcome.room.wind_m_s : null,
@@ -203,16 +334,48 @@ function frame() {
   requestAnimationFrame(frame);
 }
 
+/** Render scale steps: the view drops to a coarser resolution while frames are slow (under
+ * 30/s, as with software rendering) and comes back when they are fast; `?scale=1` fixes it. */
+const SCALES = [1, 0.75, 0.5];
+const fixedScale = Number(params.get('scale')) || null;
+let scaleJudgedAt = null;
+function adaptResolution() {
+  if (fixedScale) {
+    app.renderer.setScale(fixedScale);
+    return;
+  }
+  const fps = app.hud.fps;
+  if (fps === null || app.hud.windowStartS === scaleJudgedAt) return;
+  scaleJudgedAt = app.hud.windowStartS;
+  const i = SCALES.indexOf(app.renderer.scale);
+  if (fps < 30 && i + 1 < SCALES.length) app.renderer.setScale(SCALES[i + 1]);
+  else if (fps > 55 && i > 0) app.renderer.setScale(SCALES[i - 1]);
+}
+
+let keepOutAt = -1;
 function resize() {
-  const dpr = window.devicePixelRatio || 1;
   const w = app.canvas.clientWidth;
   const h = app.canvas.clientHeight;
-  if (app.canvas.width !== Math.round(w * dpr) || app.canvas.height !== Math.round(h * dpr)) {
-    app.canvas.width = Math.round(w * dpr);
-    app.canvas.height = Math.round(h * dpr);
+  if (app.renderer.width !== w || app.renderer.height !== h) {
+    app.renderer.resize(w, h);
+    app.camera.resize(w, h);
   }
-  app.renderer.ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
-  if (app.camera.width !== w || app.camera.height !== h) app.camera.resize(w, h);
+  // The panels labels keep out of; measured a few times a second (layout is not free).
+  const t = performance.now();
+  if (t - keepOutAt > 250) {
+    keepOutAt = t;
+    app.renderer.keepOut = [...document.querySelectorAll('.panel')]
+      .filter((el) => !el.hidden)
+      .map((el) => {
+        const r = el.getBoundingClientRect();
+        return { x: r.left, y: r.top, w: r.width, h: r.height };
+      })
+      .filter((r) => r.w > 0 && r.h > 0);
+  }
+}
+
+function showCameraMode() {
+  $('camera-button').textContent = `camera: ${app.camera.mode}`;
 }
 
 $('name').value = params.get('name') || localStorage.getItem('kitefest.name') || '';
@@ -220,12 +383,24 @@ $('room').replaceChildren(new Option(params.get('room') || 'festival'));
 $('spectate').checked = params.get('role') === 'spectator';
 $('join').addEventListener('submit', (e) => {
   e.preventDefault();
-  connect();
-});
-$('room').addEventListener('change', () => {
-  // Give the keys back to the view: arrows would otherwise keep changing the room.
   $('room').blur();
   connect();
 });
+// Picking a room only describes it; the join button joins (once).
+$('room').addEventListener('change', describeRoom);
+$('rooms-button').addEventListener('click', () => showJoin($('join').hidden));
+$('camera-button').addEventListener('click', () => {
+  app.controls.cameraSwitches++;
+});
+$('help-button').addEventListener('click', () => {
+  $('help').hidden = !$('help').hidden;
+  $('help-button').setAttribute('aria-expanded', String(!$('help').hidden));
+});
+$('hint-ok').addEventListener('click', () => {
+  $('hint').hidden = true;
+  localStorage.setItem('kitefest.hinted', '1');
+});
+if (MODES.includes(params.get('camera'))) app.camera.setMode(params.get('camera'));
+showCameraMode();
 connect();
 requestAnimationFrame(frame);

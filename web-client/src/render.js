@@ -1,228 +1,678 @@
-// Draws one frame: sky, ground with horizon and grid, pilots, lines, tails, kites, names,
-// and in SPH rooms the wind particles and the sensor force directions (thesis Fig. 7.2).
+// Draws one frame with three.js (WebGL): a sky with horizon and sun, a textured ground with
+// the kites' shadows, pilots, lines, twisting tails, shaded double-sided sails, names, and in
+// SPH rooms the wind particles coloured by speed and the sensor forces (thesis Fig. 7.2).
+//
+// Per-frame work only writes into buffers made once (or grown when a room needs more):
+// every line of the room is one LineSegments, every tail one ribbon mesh, the pilots three
+// instanced meshes, the particles one Points; a kite's sail and shadow share one geometry
+// made when the kite appears.
 
-import { clipSegment } from './camera.js';
-import { add, rotate, scale } from './math.js';
+import * as THREE from 'three';
 
-/** Ground grid spacing and extent, metres. */
-const GRID_STEP_M = 10;
-const GRID_X_M = [-60, 400];
-const GRID_Z_M = [-250, 250];
 /** Drawn length of a sensor force direction of magnitude 1, metres. */
 const SENSOR_FORCE_DRAW_M = 0.5;
+/** Tail ribbon width at the kite, metres; it tapers to a third at the end. */
+const TAIL_WIDTH_M = 0.09;
+/** Turns of a tail's twist per metre along it, and its turning rate, rad/s. */
+const TAIL_TWIST_RAD_PER_M = 1.3;
+const TAIL_SPIN_RAD_S = 2.5;
+/** Line subdivision (Catmull-Rom pieces per span between the line's control points). */
+const LINE_PIECES = 4;
+/** Labels fade out from this distance to LABEL_GONE_M, metres; one's own never fades. */
+const LABEL_FADE_M = 40;
+const LABEL_GONE_M = 220;
+/** Towards the sun (unit vector): high in the sky, behind the pilot's left shoulder. */
+const SUN_DIR = new THREE.Vector3(-0.45, 0.8, -0.4).normalize();
+/** Wind particle speed colour scale, in multiples of the ambient wind speed. */
+const SPEED_SLOW = 0.3;
+const SPEED_FAST = 1.5;
 
 export class Renderer {
-  constructor(canvas) {
+  /** @param antialias multisampling: crisp edges, at a cost a software renderer feels. */
+  constructor(canvas, labelCanvas, { antialias = true } = {}) {
     this.canvas = canvas;
-    this.ctx = canvas.getContext('2d');
+    this.labelCanvas = labelCanvas;
+    this.labelCtx = labelCanvas.getContext('2d');
+    this.gl = new THREE.WebGLRenderer({ canvas, antialias, powerPreference: 'high-performance' });
+    this.scale = 1;
+    this.gl.setPixelRatio(1);
+    this.gl.outputColorSpace = THREE.SRGBColorSpace;
+    this.scene = new THREE.Scene();
+    this.camera = new THREE.PerspectiveCamera(60, 1, 0.1, 4000);
     /** Test switches: draw no kite, or only this kite (the browser test compares screenshots). */
     this.hideKites = false;
     this.onlyKiteId = null;
+    /** Sensor-force arrows on or off (F key). */
+    this.showForces = true;
+    /** Labels drawn in the last frame: {id, text, x, y, w, h, alpha} in CSS pixels. */
+    this.labels = [];
+    /** Rectangles (CSS pixels) labels keep out of: the HUD and the other panels. */
+    this.keepOut = [];
+    /** id -> { mesh, shadow, info }. */
+    this.kites = new Map();
+    this.buildWorld();
+  }
+
+  buildWorld() {
+    const s = this.scene;
+    s.add(new THREE.HemisphereLight(0xeef6ff, 0x9aa88a, 1.6));
+    const sun = new THREE.DirectionalLight(0xfff4dd, 2.2);
+    sun.position.copy(SUN_DIR).multiplyScalar(100);
+    s.add(sun);
+    s.add(makeSky());
+    s.add(makeGround());
+
+    this.shadowMaterial = new THREE.MeshBasicMaterial({
+      color: 0x1d3313, transparent: true, opacity: 0.35, depthWrite: false,
+      side: THREE.DoubleSide, polygonOffset: true, polygonOffsetFactor: -2, polygonOffsetUnits: -2,
+    });
+    // Planar projection along the sun onto the ground (y = 0.02 m): the kite's own shape.
+    const l = SUN_DIR;
+    const y0 = 0.02;
+    this.shadowProjection = new THREE.Matrix4().set(
+      1, -l.x / l.y, 0, (l.x / l.y) * y0,
+      0, 0, 0, y0,
+      0, -l.z / l.y, 1, (l.z / l.y) * y0,
+      0, 0, 0, 1,
+    );
+
+    this.lines = new GrowingSegments(new THREE.LineBasicMaterial({ color: 0x1a1a1a, transparent: true, opacity: 0.85 }));
+    s.add(this.lines.object);
+    this.forces = new GrowingSegments(new THREE.LineBasicMaterial({ color: 0x10b030 }));
+    s.add(this.forces.object);
+    this.tails = new Ribbons();
+    s.add(this.tails.mesh);
+    this.pilots = new Pilots(s);
+    this.particles = new Particles();
+    s.add(this.particles.points);
+  }
+
+  /** Makes, keeps or drops the meshes of the kites in `kiteInfo` (id -> KiteInfo). */
+  syncKites(kiteInfo) {
+    for (const [id, k] of this.kites) {
+      const info = kiteInfo.get(id);
+      if (!info || info !== k.info) {
+        this.scene.remove(k.mesh, k.shadow);
+        k.mesh.geometry.dispose();
+        k.mesh.material.dispose();
+        this.kites.delete(id);
+      }
+    }
+    for (const [id, info] of kiteInfo) {
+      if (this.kites.has(id)) continue;
+      const geometry = sailGeometry(info.faces && info.faces.length ? info.faces : DEFAULT_FACES);
+      const color = new THREE.Color(info.color || '#d03030');
+      // A little of the colour glows by itself, so a sail seen against the light stays its colour.
+      const material = new THREE.MeshLambertMaterial({ color, emissive: color.clone().multiplyScalar(0.35), side: THREE.DoubleSide });
+      const mesh = new THREE.Mesh(geometry, material);
+      const shadow = new THREE.Mesh(geometry, this.shadowMaterial);
+      shadow.matrixAutoUpdate = false;
+      mesh.visible = shadow.visible = false;
+      this.scene.add(mesh, shadow);
+      this.kites.set(id, { mesh, shadow, info, color });
+    }
+  }
+
+  /** Render resolution over the page's (1: every CSS pixel; 0.5: a quarter of the pixels,
+   * upscaled). A software renderer pays per pixel, so main.js lowers it when frames are slow. */
+  setScale(scale) {
+    if (scale === this.scale) return;
+    this.scale = scale;
+    this.gl.setPixelRatio(scale);
+    if (this.width) this.gl.setSize(this.width, this.height, false);
+  }
+
+  resize(width, height) {
+    this.gl.setSize(width, height, false);
+    this.camera.aspect = width / height;
+    this.camera.updateProjectionMatrix();
+    const dpr = window.devicePixelRatio || 1;
+    if (this.labelCanvas.width !== Math.round(width * dpr) || this.labelCanvas.height !== Math.round(height * dpr)) {
+      this.labelCanvas.width = Math.round(width * dpr);
+      this.labelCanvas.height = Math.round(height * dpr);
+    }
+    this.labelCtx.setTransform(dpr, 0, 0, dpr, 0, 0);
+    this.width = width;
+    this.height = height;
   }
 
   /**
-   * @param camera   a Camera already sized to the canvas
+   * @param rig      a CameraRig (eye, target, fovY)
    * @param state    interpolated world state, or null
    * @param kiteInfo Map id -> KiteInfo (faces, colour, name) from the welcome and events
    * @param ownKiteId the kite this client flies, or null
+   * @param extra    { nowS, status: Map id -> pilot status, windSpeed, prev: the snapshot
+   *                 before the newest (for the particles' speed), newest }
    */
-  draw(camera, state, kiteInfo, ownKiteId) {
-    const ctx = this.ctx;
-    const w = camera.width;
-    const h = camera.height;
-    this.drawSky(camera, w, h);
-    this.drawGround(camera, w, h);
-    if (!state) return;
-
-    // Wind particles behind the pilot's kite (or the first kite) go under the kites, those in
-    // front over them: a cheap stand-in for sorting every particle with every face.
-    const focus = state.kites.get(ownKiteId) || state.kites.values().next().value;
-    const splitDepth = focus ? camera.toCamera(focus.position)[2] : Infinity;
-    const particles = (state.windParticles || []).map((p) => camera.project(p)).filter((s) => s);
-    this.drawParticles(particles.filter((s) => s[2] >= splitDepth));
-
-    const polys = [];
-    const labels = [];
-    for (const [id, k] of state.kites) {
-      const info = kiteInfo.get(id);
-      const color = (info && info.color) || '#d03030';
-      this.drawPilot(camera, k.hand, id === ownKiteId);
-      this.drawLine(camera, k);
-      if (this.hideKites || (this.onlyKiteId !== null && id !== this.onlyKiteId)) continue;
-      for (const tail of k.tails) this.drawPolyline(camera, tail, shade(color, 0.75), 2);
-      const faces = (info && info.faces && info.faces.length) ? info.faces : DEFAULT_FACES;
-      for (const face of faces) {
-        const cam = face.map((v) => camera.toCamera(add(k.position, rotate(k.orientation, v))));
-        if (cam.some((c) => c[2] < 0.5)) continue; // too close or behind: skip the face
-        const depth = cam.reduce((s, c) => s + c[2], 0) / cam.length;
-        polys.push({ depth, pts: cam.map((c) => camera.projectCamera(c)), color });
-      }
-      const top = camera.project(add(k.position, [0, 1.2, 0]));
-      if (top) labels.push({ at: top, text: (info && info.name) || `kite ${id}`, own: id === ownKiteId });
+  draw(rig, state, kiteInfo, ownKiteId, extra) {
+    const cam = this.camera;
+    cam.position.set(...rig.eye);
+    cam.lookAt(rig.target[0], rig.target[1], rig.target[2]);
+    const fovDeg = (rig.fovY * 180) / Math.PI;
+    if (Math.abs(cam.fov - fovDeg) > 1e-3) {
+      cam.fov = fovDeg;
+      cam.updateProjectionMatrix();
     }
-    // Painter's order: far faces first, so box kites and crossing kites overlap correctly.
-    polys.sort((a, b) => b.depth - a.depth);
-    for (const p of polys) {
-      ctx.beginPath();
-      ctx.moveTo(p.pts[0][0], p.pts[0][1]);
-      for (let i = 1; i < p.pts.length; i++) ctx.lineTo(p.pts[i][0], p.pts[i][1]);
-      ctx.closePath();
-      ctx.fillStyle = p.color;
-      ctx.fill();
-      ctx.strokeStyle = shade(p.color, 0.55);
-      ctx.lineWidth = 1;
-      ctx.stroke();
+    cam.updateMatrixWorld();
+    this.syncKites(kiteInfo);
+
+    const kites = state ? state.kites : new Map();
+    for (const [id, k] of this.kites) {
+      const s = kites.get(id);
+      const shown = !!s && !this.hideKites && (this.onlyKiteId === null || id === this.onlyKiteId);
+      k.mesh.visible = k.shadow.visible = shown;
+      if (!shown) continue;
+      k.mesh.position.set(...s.position);
+      k.mesh.quaternion.set(...s.orientation);
+      k.mesh.updateMatrix();
+      k.mesh.updateMatrixWorld();
+      k.shadow.matrix.multiplyMatrices(this.shadowProjection, k.mesh.matrix);
+      k.shadow.matrixWorldNeedsUpdate = true;
     }
-    this.drawParticles(particles.filter((s) => s[2] < splitDepth));
-    if (state.sensorForces && state.sensorForces.length) this.drawSensorForces(camera, state);
+    this.drawLines(kites);
+    this.drawTails(kites, extra.nowS);
+    this.pilots.update(kites, this.kites, ownKiteId);
+    this.particles.update(state, extra);
+    this.drawForces(state);
+    this.gl.render(this.scene, cam);
+    this.drawLabels(kites, kiteInfo, ownKiteId, extra.status);
+  }
+
+  drawLines(kites) {
+    const seg = this.lines;
+    let n = 0;
+    for (const k of kites.values()) {
+      const pts = k.line && k.line.length >= 2 ? k.line : [k.hand, k.position];
+      n += (pts.length - 1) * LINE_PIECES;
+    }
+    const a = seg.reserve(n);
+    let o = 0;
+    for (const k of kites.values()) {
+      const pts = k.line && k.line.length >= 2 ? k.line : [k.hand, k.position];
+      o = writeSmoothed(pts, a, o);
+    }
+    seg.commit(n);
+  }
+
+  drawTails(kites, nowS) {
+    let n = 0;
+    for (const [id, k] of kites) {
+      if (!this.kiteShown(id)) continue;
+      for (const t of k.tails) n += t.length;
+    }
+    const r = this.tails;
+    r.reserve(n);
+    let v = 0;
+    const spin = nowS * TAIL_SPIN_RAD_S;
+    for (const [id, k] of kites) {
+      if (!this.kiteShown(id)) continue;
+      const kite = this.kites.get(id);
+      const color = kite ? kite.color : WHITE;
+      k.tails.forEach((tail, ti) => {
+        v = r.writeTail(v, k.position, tail, color, spin + ti * 1.7);
+      });
+    }
+    r.commit(v);
+  }
+
+  kiteShown(id) {
+    return !this.hideKites && (this.onlyKiteId === null || id === this.onlyKiteId);
+  }
+
+  drawForces(state) {
+    const f = (this.showForces && state && state.sensorForces) || [];
+    const a = this.forces.reserve(f.length);
+    let o = 0;
+    for (const [p, d] of f) {
+      a[o++] = p[0]; a[o++] = p[1]; a[o++] = p[2];
+      a[o++] = p[0] + d[0] * SENSOR_FORCE_DRAW_M;
+      a[o++] = p[1] + d[1] * SENSOR_FORCE_DRAW_M;
+      a[o++] = p[2] + d[2] * SENSOR_FORCE_DRAW_M;
+    }
+    this.forces.commit(f.length);
+  }
+
+  /** World point to CSS pixels [x, y, depth m], or null behind the camera or off screen. */
+  project(p) {
+    const v = TMP.set(p[0], p[1], p[2]).project(this.camera);
+    if (v.z < -1 || v.z > 1) return null;
+    const depth = TMP2.set(p[0], p[1], p[2]).distanceTo(this.camera.position);
+    return [((v.x + 1) / 2) * this.width, ((1 - v.y) / 2) * this.height, depth, v.x, v.y];
+  }
+
+  /** Names at their kites, fading with distance, kept out of the HUD and panels. */
+  drawLabels(kites, kiteInfo, ownKiteId, status) {
+    const ctx = this.labelCtx;
+    ctx.clearRect(0, 0, this.width, this.height);
+    this.labels.length = 0;
     ctx.textAlign = 'center';
     ctx.textBaseline = 'bottom';
-    for (const l of labels) {
-      ctx.font = l.own ? 'bold 13px system-ui, sans-serif' : '12px system-ui, sans-serif';
-      ctx.lineWidth = 3;
-      ctx.strokeStyle = 'rgba(255,255,255,0.8)';
-      ctx.strokeText(l.text, l.at[0], l.at[1]);
-      ctx.fillStyle = '#101820';
-      ctx.fillText(l.text, l.at[0], l.at[1]);
+    ctx.lineWidth = 3;
+    const placed = [];
+    for (const [id, k] of kites) {
+      if (!this.kiteShown(id)) continue;
+      const own = id === ownKiteId;
+      const info = kiteInfo.get(id);
+      let text = (info && info.name) || `kite ${id}`;
+      const st = status && status.get(id);
+      if (st === 'reconnecting') text += ' (reconnecting…)';
+      const at = this.project([k.position[0], k.position[1] + 0.9, k.position[2]]);
+      if (!at) continue;
+      const alpha = own ? 1 : 1 - clamp((at[2] - LABEL_FADE_M) / (LABEL_GONE_M - LABEL_FADE_M), 0, 1);
+      if (alpha <= 0.02) continue;
+      ctx.font = own ? 'bold 13px system-ui, sans-serif' : '12px system-ui, sans-serif';
+      const w = ctx.measureText(text).width + 6;
+      const h = 16;
+      const box = { x: at[0] - w / 2, y: at[1] - h, w, h };
+      // A label under a panel, or over a nearer one, is not drawn: never a wrong name.
+      if (this.keepOut.some((r) => overlaps(box, r))) continue;
+      if (!own && placed.some((r) => overlaps(box, r))) continue;
+      placed.push(box);
+      ctx.globalAlpha = alpha;
+      ctx.strokeStyle = 'rgba(255,255,255,0.85)';
+      ctx.strokeText(text, at[0], at[1]);
+      ctx.fillStyle = st === 'reconnecting' ? '#7a4a00' : '#101820';
+      ctx.fillText(text, at[0], at[1]);
+      this.labels.push({ id, text, x: box.x, y: box.y, w, h, alpha });
     }
-  }
-
-  drawSky(camera, w, h) {
-    const ctx = this.ctx;
-    const hy = Math.min(Math.max(camera.horizonY(), 0), h);
-    const g = ctx.createLinearGradient(0, 0, 0, Math.max(hy, 1));
-    g.addColorStop(0, '#2f6fbf');
-    g.addColorStop(1, '#cfe6f7');
-    ctx.fillStyle = g;
-    ctx.fillRect(0, 0, w, hy);
-  }
-
-  drawGround(camera, w, h) {
-    const ctx = this.ctx;
-    const hy = camera.horizonY();
-    if (hy >= h) return;
-    const top = Math.max(hy, 0);
-    const g = ctx.createLinearGradient(0, top, 0, h);
-    g.addColorStop(0, '#a9c48a');
-    g.addColorStop(1, '#4f8a3a');
-    ctx.fillStyle = g;
-    ctx.fillRect(0, top, w, h - top);
-    // Grid lines on the ground plane y = 0, clipped at the near plane; the lines across the
-    // view fade with distance, or near the horizon they would merge into a dark band.
-    ctx.lineWidth = 1;
-    const gx0 = Math.floor(GRID_X_M[0] / GRID_STEP_M) * GRID_STEP_M;
-    for (let x = gx0; x <= GRID_X_M[1]; x += GRID_STEP_M) {
-      const dist = Math.max(x - camera.eye[0], 1);
-      const alpha = 0.35 * Math.min(1, 40 / dist);
-      if (alpha < 0.03) continue;
-      ctx.strokeStyle = `rgba(40, 70, 30, ${alpha.toFixed(3)})`;
-      ctx.beginPath();
-      this.segment(camera, [x, 0, GRID_Z_M[0]], [x, 0, GRID_Z_M[1]]);
-      ctx.stroke();
-    }
-    ctx.strokeStyle = 'rgba(40, 70, 30, 0.3)';
-    ctx.beginPath();
-    for (let z = GRID_Z_M[0]; z <= GRID_Z_M[1]; z += GRID_STEP_M) {
-      this.segment(camera, [GRID_X_M[0], 0, z], [GRID_X_M[1], 0, z]);
-    }
-    ctx.stroke();
-    // The horizon itself.
-    ctx.strokeStyle = 'rgba(60, 90, 60, 0.6)';
-    ctx.beginPath();
-    ctx.moveTo(0, hy);
-    ctx.lineTo(w, hy);
-    ctx.stroke();
-  }
-
-  /** Adds one clipped world segment to the current path. */
-  segment(camera, a, b) {
-    const s = clipSegment(camera, camera.toCamera(a), camera.toCamera(b));
-    if (!s) return;
-    this.ctx.moveTo(s[0][0], s[0][1]);
-    this.ctx.lineTo(s[1][0], s[1][1]);
-  }
-
-  drawPilot(camera, hand, own) {
-    const ctx = this.ctx;
-    const feet = camera.project([hand[0], 0, hand[2]]);
-    const head = camera.project([hand[0], 1.8, hand[2]]);
-    if (!feet || !head) return;
-    ctx.strokeStyle = own ? '#102030' : 'rgba(16, 32, 48, 0.7)';
-    ctx.lineWidth = own ? 3 : 2;
-    ctx.beginPath();
-    ctx.moveTo(feet[0], feet[1]);
-    ctx.lineTo(head[0], head[1]);
-    ctx.stroke();
-  }
-
-  drawLine(camera, k) {
-    // Control points from the hand to the kite's end of the line; a Catmull-Rom curve through
-    // them reads as the sagging line rather than a polygon.
-    const pts = k.line && k.line.length >= 2 ? k.line : [k.hand, k.position];
-    this.drawPolyline(camera, smooth(pts), 'rgba(20, 20, 20, 0.85)', 1);
-  }
-
-  drawPolyline(camera, pts, color, width) {
-    if (!pts || pts.length < 2) return;
-    const ctx = this.ctx;
-    ctx.strokeStyle = color;
-    ctx.lineWidth = width;
-    ctx.beginPath();
-    for (let i = 1; i < pts.length; i++) this.segment(camera, pts[i - 1], pts[i]);
-    ctx.stroke();
-  }
-
-  /** Projected wind particles [x, y, depth] as black points, as the thesis draws them. */
-  drawParticles(projected) {
-    const ctx = this.ctx;
-    ctx.fillStyle = 'rgba(0, 0, 0, 0.75)';
-    for (const s of projected) {
-      const r = Math.max(1, Math.min(3, 40 / s[2]));
-      ctx.fillRect(s[0] - r / 2, s[1] - r / 2, r, r);
-    }
-  }
-
-  drawSensorForces(camera, state) {
-    // Short green lines: the direction of the force on each sampled sensor particle.
-    const ctx = this.ctx;
-    ctx.strokeStyle = '#10b030';
-    ctx.lineWidth = 1.5;
-    ctx.beginPath();
-    for (const [pos, dir] of state.sensorForces) {
-      this.segment(camera, pos, add(pos, scale(dir, SENSOR_FORCE_DRAW_M)));
-    }
-    ctx.stroke();
+    ctx.globalAlpha = 1;
   }
 }
+
+const WHITE = new THREE.Color(1, 1, 1);
+const TMP = new THREE.Vector3();
+const TMP2 = new THREE.Vector3();
 
 /** A diamond 1 m across, for a kite whose shape has not arrived yet. */
 const DEFAULT_FACES = [[[0, 0.5, 0], [0, 0, 0.5], [0, -0.5, 0], [0, 0, -0.5]]];
 
-/** Catmull-Rom subdivision of a polyline, 4 pieces per span. */
-function smooth(pts) {
-  if (pts.length < 3) return pts;
-  const out = [pts[0]];
-  for (let i = 0; i < pts.length - 1; i++) {
+/** The kite's outline polygons (body frame, metres), fan-triangulated, with normals. */
+function sailGeometry(faces) {
+  const pos = [];
+  for (const f of faces) {
+    for (let i = 1; i + 1 < f.length; i++) pos.push(...f[0], ...f[i], ...f[i + 1]);
+  }
+  const g = new THREE.BufferGeometry();
+  g.setAttribute('position', new THREE.Float32BufferAttribute(pos, 3));
+  g.computeVertexNormals();
+  g.computeBoundingSphere();
+  return g;
+}
+
+/** Line segments whose vertex buffer grows (doubling) and is otherwise reused. */
+class GrowingSegments {
+  constructor(material) {
+    this.capacity = 0;
+    this.geometry = new THREE.BufferGeometry();
+    this.object = new THREE.LineSegments(this.geometry, material);
+    this.object.frustumCulled = false;
+    this.array = new Float32Array(0);
+  }
+
+  /** The position array, with room for `n` segments. */
+  reserve(n) {
+    if (n > this.capacity) {
+      this.capacity = Math.max(n, this.capacity * 2, 64);
+      this.array = new Float32Array(this.capacity * 6);
+      this.attr = new THREE.BufferAttribute(this.array, 3);
+      this.attr.setUsage(THREE.DynamicDrawUsage);
+      this.geometry.setAttribute('position', this.attr);
+    }
+    return this.array;
+  }
+
+  commit(n) {
+    this.geometry.setDrawRange(0, n * 2);
+    if (this.attr) {
+      this.attr.clearUpdateRanges();
+      this.attr.addUpdateRange(0, n * 6);
+      this.attr.needsUpdate = true;
+    }
+  }
+}
+
+/** Catmull-Rom subdivision of a polyline into segment pairs written at a[o..]; returns o. */
+function writeSmoothed(pts, a, o) {
+  let px = pts[0][0];
+  let py = pts[0][1];
+  let pz = pts[0][2];
+  const last = pts.length - 1;
+  for (let i = 0; i < last; i++) {
     const p0 = pts[Math.max(i - 1, 0)];
     const p1 = pts[i];
     const p2 = pts[i + 1];
-    const p3 = pts[Math.min(i + 2, pts.length - 1)];
-    for (let s = 1; s <= 4; s++) {
-      const t = s / 4;
+    const p3 = pts[Math.min(i + 2, last)];
+    for (let s = 1; s <= LINE_PIECES; s++) {
+      const t = s / LINE_PIECES;
       const t2 = t * t;
       const t3 = t2 * t;
-      out.push([0, 1, 2].map((j) => 0.5 * (2 * p1[j] + (-p0[j] + p2[j]) * t
+      const c = (j) => 0.5 * (2 * p1[j] + (-p0[j] + p2[j]) * t
         + (2 * p0[j] - 5 * p1[j] + 4 * p2[j] - p3[j]) * t2
-        + (-p0[j] + 3 * p1[j] - 3 * p2[j] + p3[j]) * t3)));
+        + (-p0[j] + 3 * p1[j] - 3 * p2[j] + p3[j]) * t3);
+      const x = c(0);
+      const y = c(1);
+      const z = c(2);
+      a[o++] = px; a[o++] = py; a[o++] = pz;
+      a[o++] = x; a[o++] = y; a[o++] = z;
+      px = x; py = y; pz = z;
     }
   }
-  return out;
+  return o;
 }
 
-/** `#rrggbb` scaled towards black by factor f (0..1). */
-export function shade(hex, f) {
-  const m = /^#?([0-9a-f]{2})([0-9a-f]{2})([0-9a-f]{2})$/i.exec(hex);
-  if (!m) return hex;
-  const c = [1, 2, 3].map((i) => Math.round(parseInt(m[i], 16) * f));
-  return `rgb(${c[0]}, ${c[1]}, ${c[2]})`;
+/** Every tail of the room as one triangle strip set: two vertices per tail point. */
+class Ribbons {
+  constructor() {
+    this.capacity = 0;
+    this.geometry = new THREE.BufferGeometry();
+    this.mesh = new THREE.Mesh(this.geometry, new THREE.MeshBasicMaterial({ vertexColors: true, side: THREE.DoubleSide }));
+    this.mesh.frustumCulled = false;
+  }
+
+  /** Room for `points` tail points (2 vertices, 2 triangles each). */
+  reserve(points) {
+    if (points <= this.capacity) return;
+    this.capacity = Math.max(points, this.capacity * 2, 256);
+    this.pos = new Float32Array(this.capacity * 6);
+    this.col = new Float32Array(this.capacity * 6);
+    this.index = new Uint32Array(this.capacity * 6);
+    this.posAttr = new THREE.BufferAttribute(this.pos, 3).setUsage(THREE.DynamicDrawUsage);
+    this.colAttr = new THREE.BufferAttribute(this.col, 3).setUsage(THREE.DynamicDrawUsage);
+    this.indexAttr = new THREE.BufferAttribute(this.index, 1).setUsage(THREE.DynamicDrawUsage);
+    this.geometry.setAttribute('position', this.posAttr);
+    this.geometry.setAttribute('color', this.colAttr);
+    this.geometry.setIndex(this.indexAttr);
+    this.indices = 0;
+  }
+
+  /** Writes one tail from the kite's position along `tail` starting at vertex v; returns v. */
+  writeTail(v, root, tail, color, phase) {
+    const n = tail.length;
+    let prev = root;
+    let along = 0;
+    const first = v;
+    for (let j = 0; j < n; j++) {
+      const p = tail[j];
+      const next = j + 1 < n ? tail[j + 1] : p;
+      let tx = next[0] - prev[0];
+      let ty = next[1] - prev[1];
+      let tz = next[2] - prev[2];
+      const tl = Math.hypot(tx, ty, tz) || 1;
+      tx /= tl; ty /= tl; tz /= tl;
+      along += Math.hypot(p[0] - prev[0], p[1] - prev[1], p[2] - prev[2]);
+      // A side vector across the tail (tangent x up), turned about the tangent by the twist.
+      let sx = -tz;
+      let sz = tx;
+      const sl = Math.hypot(sx, sz) || 1;
+      sx /= sl; sz /= sl;
+      const th = along * TAIL_TWIST_RAD_PER_M + phase;
+      const c = Math.cos(th);
+      const s = Math.sin(th);
+      // side' = side cos + (t x side) sin
+      const cx = ty * sz;
+      const cy = tz * sx - tx * sz;
+      const cz = -ty * sx;
+      const half = (TAIL_WIDTH_M / 2) * (1 - (0.66 * j) / Math.max(n - 1, 1));
+      const wx = (sx * c + cx * s) * half;
+      const wy = (cy * s) * half;
+      const wz = (sz * c + cz * s) * half;
+      const o = v * 3;
+      this.pos[o] = p[0] - wx; this.pos[o + 1] = p[1] - wy; this.pos[o + 2] = p[2] - wz;
+      this.pos[o + 3] = p[0] + wx; this.pos[o + 4] = p[1] + wy; this.pos[o + 5] = p[2] + wz;
+      // Shade by how much of its face the ribbon turns to the viewer: the twist shows.
+      const shade = 0.55 + 0.45 * Math.abs(c);
+      for (let q = 0; q < 6; q += 3) {
+        this.col[o + q] = color.r * shade;
+        this.col[o + q + 1] = color.g * shade;
+        this.col[o + q + 2] = color.b * shade;
+      }
+      v += 2;
+      prev = p;
+    }
+    for (let j = 0; j + 1 < n; j++) {
+      const a = first + 2 * j;
+      const i = this.indices;
+      this.index[i] = a; this.index[i + 1] = a + 1; this.index[i + 2] = a + 2;
+      this.index[i + 3] = a + 1; this.index[i + 4] = a + 3; this.index[i + 5] = a + 2;
+      this.indices += 6;
+    }
+    return v;
+  }
+
+  commit(vertices) {
+    if (!this.posAttr) return;
+    this.geometry.setDrawRange(0, this.indices);
+    for (const [attr, n] of [[this.posAttr, vertices * 3], [this.colAttr, vertices * 3], [this.indexAttr, this.indices]]) {
+      attr.clearUpdateRanges();
+      attr.addUpdateRange(0, n);
+      attr.needsUpdate = true;
+    }
+    this.indices = 0;
+  }
+}
+
+/** Pilot figures, instanced: a body in the kite's colour, a head, an arm to the hand. */
+class Pilots {
+  constructor(scene) {
+    this.capacity = 0;
+    this.scene = scene;
+    this.bodyGeometry = new THREE.CylinderGeometry(0.17, 0.22, 1.45, 10).translate(0, 0.725, 0);
+    this.headGeometry = new THREE.SphereGeometry(0.13, 12, 8).translate(0, 1.63, 0);
+    // Unit length along +y from the shoulder: scaled to the arm's length and turned to the hand.
+    this.armGeometry = new THREE.CylinderGeometry(0.045, 0.045, 1, 6).translate(0, 0.5, 0);
+    this.bodyMaterial = new THREE.MeshLambertMaterial({ color: 0xffffff });
+    this.skinMaterial = new THREE.MeshLambertMaterial({ color: 0xe0b48f });
+    this.m = new THREE.Matrix4();
+    this.q = new THREE.Quaternion();
+    this.v = new THREE.Vector3();
+    this.s = new THREE.Vector3();
+    this.c = new THREE.Color();
+  }
+
+  grow(n) {
+    if (n <= this.capacity) return;
+    this.capacity = Math.max(n, this.capacity * 2, 16);
+    for (const m of [this.body, this.head, this.arm]) if (m) { this.scene.remove(m); m.dispose(); }
+    this.body = new THREE.InstancedMesh(this.bodyGeometry, this.bodyMaterial, this.capacity);
+    this.head = new THREE.InstancedMesh(this.headGeometry, this.skinMaterial, this.capacity);
+    this.arm = new THREE.InstancedMesh(this.armGeometry, this.skinMaterial, this.capacity);
+    for (const m of [this.body, this.head, this.arm]) {
+      m.instanceMatrix.setUsage(THREE.DynamicDrawUsage);
+      m.frustumCulled = false;
+      this.scene.add(m);
+    }
+  }
+
+  update(kites, meshes, ownKiteId) {
+    this.grow(Math.max(kites.size, 1));
+    let i = 0;
+    const { m, q, v, s, c } = this;
+    for (const [id, k] of kites) {
+      const h = k.hand;
+      // The pilot stands half a metre upwind of the hand, the shoulder at 1.4 m.
+      const fx = h[0] - 0.5;
+      const fz = h[2] - 0.15;
+      m.makeTranslation(fx, 0, fz);
+      this.body.setMatrixAt(i, m);
+      this.head.setMatrixAt(i, m);
+      const kite = meshes.get(id);
+      c.copy(kite ? kite.color : WHITE);
+      if (id !== ownKiteId) c.lerp(GREY, 0.35);
+      this.body.setColorAt(i, c);
+      v.set(h[0] - fx, h[1] - 1.4, h[2] - fz);
+      const len = v.length() || 1e-3;
+      q.setFromUnitVectors(Y_AXIS, v.divideScalar(len));
+      s.set(1, len, 1);
+      m.compose(v.set(fx, 1.4, fz), q, s);
+      this.arm.setMatrixAt(i, m);
+      i++;
+    }
+    for (const mesh of [this.body, this.head, this.arm]) {
+      mesh.count = i;
+      mesh.instanceMatrix.needsUpdate = true;
+    }
+    if (this.body.instanceColor) this.body.instanceColor.needsUpdate = true;
+  }
+}
+
+const GREY = new THREE.Color(0.5, 0.5, 0.5);
+const Y_AXIS = new THREE.Vector3(0, 1, 0);
+
+/**
+ * Wind particles as points coloured by speed: blue slow, white at the ambient wind, red fast.
+ * The server samples the same particles (a fixed stride of its array) every snapshot while
+ * their count stays, so a particle's speed is its displacement between the two newest
+ * snapshots over their time apart; where the counts differ the colour is the ambient one.
+ */
+class Particles {
+  constructor() {
+    this.capacity = 0;
+    this.geometry = new THREE.BufferGeometry();
+    this.points = new THREE.Points(this.geometry, new THREE.PointsMaterial({ size: 0.07, vertexColors: true }));
+    this.points.frustumCulled = false;
+    this.c = new THREE.Color();
+    /** The newest snapshot the colours were computed for. */
+    this.coloredFor = null;
+  }
+
+  reserve(n) {
+    if (n <= this.capacity) return;
+    this.capacity = Math.max(n, this.capacity * 2, 1024);
+    this.pos = new Float32Array(this.capacity * 3);
+    this.col = new Float32Array(this.capacity * 3);
+    this.posAttr = new THREE.BufferAttribute(this.pos, 3).setUsage(THREE.DynamicDrawUsage);
+    this.colAttr = new THREE.BufferAttribute(this.col, 3).setUsage(THREE.DynamicDrawUsage);
+    this.geometry.setAttribute('position', this.posAttr);
+    this.geometry.setAttribute('color', this.colAttr);
+    this.coloredFor = null;
+  }
+
+  update(state, { windSpeed, prev, newest, tickHz }) {
+    const ps = (state && state.windParticles) || [];
+    const n = ps.length;
+    this.points.visible = n > 0;
+    if (!n) return;
+    this.reserve(n);
+    for (let i = 0, o = 0; i < n; i++, o += 3) {
+      const p = ps[i];
+      this.pos[o] = p[0]; this.pos[o + 1] = p[1]; this.pos[o + 2] = p[2];
+    }
+    this.geometry.setDrawRange(0, n);
+    this.posAttr.clearUpdateRanges();
+    this.posAttr.addUpdateRange(0, n * 3);
+    this.posAttr.needsUpdate = true;
+    if (newest && newest !== this.coloredFor) {
+      this.coloredFor = newest;
+      const a = prev && prev.windParticles;
+      const b = newest.windParticles || [];
+      const dt = prev ? (newest.tick - prev.tick) / (tickHz || 60) : 0;
+      const paired = a && a.length === b.length && dt > 0;
+      const ref = Math.max(windSpeed || 1, 0.5);
+      for (let i = 0, o = 0; i < n; i++, o += 3) {
+        let u = 1;
+        if (paired && i < b.length) {
+          const sp = Math.hypot(b[i][0] - a[i][0], b[i][1] - a[i][1], b[i][2] - a[i][2]) / dt;
+          u = sp / ref;
+        }
+        speedColor(u, this.c);
+        this.col[o] = this.c.r; this.col[o + 1] = this.c.g; this.col[o + 2] = this.c.b;
+      }
+      this.colAttr.clearUpdateRanges();
+      this.colAttr.addUpdateRange(0, n * 3);
+      this.colAttr.needsUpdate = true;
+    }
+  }
+}
+
+const SLOW = new THREE.Color(0x1f5fd0);
+const MID = new THREE.Color(0xf4f4f4);
+const FAST = new THREE.Color(0xd8281c);
+
+/** Colour of a speed `u` in multiples of the ambient wind. */
+export function speedColor(u, out) {
+  if (u <= 1) return out.copy(SLOW).lerp(MID, clamp((u - SPEED_SLOW) / (1 - SPEED_SLOW), 0, 1));
+  return out.copy(MID).lerp(FAST, clamp((u - 1) / (SPEED_FAST - 1), 0, 1));
+}
+
+/**
+ * A sphere around the world, blue above and pale at the horizon, with a sun. The gradient is
+ * in the vertex colours and the sun is a disc with a halo: a software renderer (headless
+ * Chromium) pays for every pixel's shader, and these are the cheapest there are.
+ */
+function makeSky() {
+  const group = new THREE.Group();
+  const geometry = new THREE.SphereGeometry(3000, 32, 24);
+  const pos = geometry.attributes.position;
+  const colors = new Float32Array(pos.count * 3);
+  const zenith = new THREE.Color(0x2a62c4);
+  const horizon = new THREE.Color(0xd2e6f6);
+  const below = new THREE.Color(0xa8c0a0);
+  const c = new THREE.Color();
+  for (let i = 0; i < pos.count; i++) {
+    const y = pos.getY(i) / 3000;
+    if (y >= 0) c.copy(horizon).lerp(zenith, Math.pow(y, 0.6));
+    else c.copy(horizon).lerp(below, Math.min(-y * 6, 1));
+    c.toArray(colors, i * 3);
+  }
+  geometry.setAttribute('color', new THREE.BufferAttribute(colors, 3));
+  const dome = new THREE.Mesh(geometry, new THREE.MeshBasicMaterial({
+    vertexColors: true, side: THREE.BackSide, depthWrite: false, fog: false,
+  }));
+  dome.renderOrder = -2;
+  group.add(dome);
+  const sunAt = SUN_DIR.clone().multiplyScalar(2500);
+  for (const [r, color, opacity] of [[260, 0xfff3c8, 0.25], [70, 0xffffff, 1]]) {
+    const disc = new THREE.Mesh(new THREE.CircleGeometry(r, 32), new THREE.MeshBasicMaterial({
+      color, transparent: opacity < 1, opacity, depthWrite: false, fog: false,
+    }));
+    disc.position.copy(sunAt);
+    disc.lookAt(0, 0, 0);
+    disc.renderOrder = -1;
+    group.add(disc);
+  }
+  for (const o of group.children) o.frustumCulled = false;
+  // The sky follows the camera, so it is never left behind.
+  dome.onBeforeRender = (_r, _s, camera) => group.position.copy(camera.position);
+  return group;
+}
+
+/** Grass: a 10 m tile of noise with a faint edge (a grid for scale), repeated. */
+function makeGround() {
+  const size = 128;
+  const c = document.createElement('canvas');
+  c.width = c.height = size;
+  const ctx = c.getContext('2d');
+  ctx.fillStyle = '#6f9a4c';
+  ctx.fillRect(0, 0, size, size);
+  let seed = 7;
+  const rnd = () => ((seed = (seed * 16807) % 2147483647) / 2147483647);
+  for (let i = 0; i < 1400; i++) {
+    const g = 120 + Math.floor(rnd() * 60);
+    ctx.fillStyle = `rgba(${g - 50}, ${g}, ${g - 70}, 0.5)`;
+    ctx.fillRect(rnd() * size, rnd() * size, 1 + rnd() * 2, 1 + rnd() * 3);
+  }
+  ctx.fillStyle = 'rgba(40, 70, 30, 0.35)';
+  ctx.fillRect(0, 0, size, 1);
+  ctx.fillRect(0, 0, 1, size);
+  const tex = new THREE.CanvasTexture(c);
+  tex.wrapS = tex.wrapT = THREE.RepeatWrapping;
+  const extentM = 3000;
+  tex.repeat.set(extentM / 10, extentM / 10);
+  // Anisotropic filtering and per-pixel lighting over the whole ground cost a software
+  // renderer most of its frame: plain mipmaps, and the light baked into the colour.
+  tex.colorSpace = THREE.SRGBColorSpace;
+  const ground = new THREE.Mesh(
+    new THREE.PlaneGeometry(extentM, extentM).rotateX(-Math.PI / 2),
+    new THREE.MeshBasicMaterial({ map: tex, color: 0xd8e4c8 }),
+  );
+  ground.position.set(extentM / 2 - 300, 0, 0);
+  return ground;
+}
+
+function clamp(v, lo, hi) {
+  return Math.min(Math.max(v, lo), hi);
+}
+
+function overlaps(a, b) {
+  return a.x < b.x + b.w && b.x < a.x + a.w && a.y < b.y + b.h && b.y < a.y + a.h;
 }
