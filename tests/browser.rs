@@ -382,7 +382,8 @@ fn a_second_tab_with_the_same_name_gets_a_unique_name() {
 /// The page's modules under node's test runner (`web-client/test/`): the snapshot payload
 /// decoder against the golden bytes of the protocol tests (a keyframe decodes to the example
 /// kite, a delta moves it by its one changed word, a missing baseline or a truncated payload is
-/// refused) and the display interpolation (lerp, short-way slerp, the 100 ms delay).
+/// refused), the display interpolation (lerp, short-way slerp, the 100 ms delay) and the
+/// overview camera (8 and 200 kites inside its frame at 1280x800 and 390x844).
 #[test]
 fn web_client_modules_decode_golden_payloads_and_interpolate() {
     let out = Command::new("node")

@@ -88,7 +88,8 @@ export class CameraRig {
     } else if (this.mode === 'follow' && focus) {
       const back = windDir;
       const d = this.followM;
-      eye = [focus.position[0] - back[0] * d, focus.position[1] + 0.3 * d, focus.position[2] - back[2] * d];
+      // Nearly level with the kite, so the sail is seen face on against the sky.
+      eye = [focus.position[0] - back[0] * d, focus.position[1] + 0.1 * d, focus.position[2] - back[2] * d];
       eye[1] = Math.max(eye[1], 1);
       target = focus.position;
       this.fovY = WIDE_FOV;
@@ -145,9 +146,15 @@ export class CameraRig {
       grow(kite.hand);
     }
     const c = [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, (lo[2] + hi[2]) / 2];
-    // Half the box diagonal bounds every point's distance from the centre; 3 m more for the
-    // kites' own size.
-    const r = Math.max(Math.hypot(hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]) / 2 + 3, 8);
+    // The farthest kite or hand from the box centre bounds them all; 2 m more for the kites'
+    // own size.
+    let r2 = 0;
+    for (const kite of state.kites.values()) {
+      for (const p of [kite.position, kite.hand]) {
+        r2 = Math.max(r2, (p[0] - c[0]) ** 2 + (p[1] - c[1]) ** 2 + (p[2] - c[2]) ** 2);
+      }
+    }
+    const r = Math.max(Math.sqrt(r2) + 2, 8);
     const aspect = this.width / this.height;
     const halfY = WIDE_FOV / 2;
     const halfX = Math.atan(Math.tan(halfY) * aspect);

@@ -618,7 +618,9 @@ function makeSky() {
   const dome = new THREE.Mesh(geometry, new THREE.MeshBasicMaterial({
     vertexColors: true, side: THREE.BackSide, depthWrite: false, fog: false,
   }));
-  dome.renderOrder = -2;
+  // Drawn after the opaque world (it is farther than all of it): the depth test then skips the
+  // pixels the ground and kites already cover, which a software renderer would shade twice.
+  dome.renderOrder = 10;
   group.add(dome);
   const sunAt = SUN_DIR.clone().multiplyScalar(2500);
   for (const [r, color, opacity] of [[260, 0xfff3c8, 0.25], [70, 0xffffff, 1]]) {
@@ -627,7 +629,7 @@ function makeSky() {
     }));
     disc.position.copy(sunAt);
     disc.lookAt(0, 0, 0);
-    disc.renderOrder = -1;
+    disc.renderOrder = 11;
     group.add(disc);
   }
   for (const o of group.children) o.frustumCulled = false;
@@ -656,6 +658,7 @@ function makeGround() {
   ctx.fillRect(0, 0, 1, size);
   const tex = new THREE.CanvasTexture(c);
   tex.wrapS = tex.wrapT = THREE.RepeatWrapping;
+  tex.minFilter = THREE.LinearMipmapNearestFilter;
   const extentM = 3000;
   tex.repeat.set(extentM / 10, extentM / 10);
   // Anisotropic filtering and per-pixel lighting over the whole ground cost a software
