@@ -232,7 +232,7 @@ fn page_draws_the_kite_in_its_colour_frames_the_festival_reels_by_buttons_and_fi
         .expect("after reel out");
     let after_in = report["lineAfterReelInM"].as_f64().expect("after reel in");
     eprintln!("HUD line out: {before} m, after the reel-out button {after_out} m, after reel-in {after_in} m");
-    // Two seconds at the client's 3 m/s reel rate; the server may clamp the rate or the length,
+    // Three seconds at the client's 3 m/s reel rate; the server may clamp the rate or the length,
     // so only a clear change in the right direction is asserted.
     assert!(
         after_out > before + 0.5,

@@ -118,10 +118,12 @@ async function mainScenario() {
   };
   await page.waitForTimeout(500);
   result.lineBeforeM = await lineM();
-  await hold('#reel-out', 2000);
+  // Held long enough that a page drawing one frame a second (software rendering on a loaded
+  // machine) still sends several reel inputs.
+  await hold('#reel-out', 3000);
   await page.waitForTimeout(700);
   result.lineAfterReelOutM = await lineM();
-  await hold('#reel-in', 1500);
+  await hold('#reel-in', 3000);
   await page.waitForTimeout(700);
   result.lineAfterReelInM = await lineM();
   result.hud = await page.evaluate(() => Object.fromEntries(

@@ -17,6 +17,8 @@ export class Hud {
   update(nowS, { own, wind, rttMs, bytesReceived }) {
     this.frames++;
     const spanS = nowS - this.windowStartS;
+    // A new connection counts its bytes from zero.
+    if (bytesReceived < this.bytesAtWindowStart) this.bytesAtWindowStart = 0;
     if (spanS >= 1) {
       this.fps = this.frames / spanS;
       this.kbitS = ((bytesReceived - this.bytesAtWindowStart) * 8) / 1000 / spanS;

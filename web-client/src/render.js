@@ -23,6 +23,9 @@ const LABEL_FADE_M = 40;
 const LABEL_GONE_M = 220;
 /** Towards the sun (unit vector): high in the sky, behind the pilot's left shoulder. */
 const SUN_DIR = new THREE.Vector3(-0.45, 0.8, -0.4).normalize();
+/** Sky dome radius and ground size, metres: beyond the overview camera of a large festival. */
+const SKY_M = 20000;
+const GROUND_M = 30000;
 /** Wind particle speed colour scale, in multiples of the ambient wind speed. */
 const SPEED_SLOW = 0.3;
 const SPEED_FAST = 1.5;
@@ -38,7 +41,7 @@ export class Renderer {
     this.gl.setPixelRatio(1);
     this.gl.outputColorSpace = THREE.SRGBColorSpace;
     this.scene = new THREE.Scene();
-    this.camera = new THREE.PerspectiveCamera(60, 1, 0.1, 4000);
+    this.camera = new THREE.PerspectiveCamera(60, 1, 0.1, 40000);
     /** Test switches: draw no kite, or only this kite (the browser test compares screenshots). */
     this.hideKites = false;
     this.onlyKiteId = null;
@@ -50,18 +53,23 @@ export class Renderer {
     this.keepOut = [];
     /** id -> { mesh, shadow, info }. */
     this.kites = new Map();
+    /** faces (as JSON) -> KiteShape. */
+    this.shapes = new Map();
     this.buildWorld();
   }
 
   buildWorld() {
     const s = this.scene;
-    s.add(new THREE.HemisphereLight(0xeef6ff, 0x9aa88a, 1.6));
+    s.add(new THREE.HemisphereLight(0xeef6ff, 0xb4bfa4, 2.0));
     const sun = new THREE.DirectionalLight(0xfff4dd, 2.2);
     sun.position.copy(SUN_DIR).multiplyScalar(100);
     s.add(sun);
     s.add(makeSky());
     s.add(makeGround());
 
+    // White: the instance colour is the kite's. A little of it glows by itself, so a sail seen
+    // against the light stays its colour (see KiteShape).
+    this.sailMaterial = new THREE.MeshLambertMaterial({ color: 0xffffff, side: THREE.DoubleSide });
     this.shadowMaterial = new THREE.MeshBasicMaterial({
       color: 0x1d3313, transparent: true, opacity: 0.35, depthWrite: false,
       side: THREE.DoubleSide, polygonOffset: true, polygonOffsetFactor: -2, polygonOffsetUnits: -2,
@@ -87,29 +95,25 @@ export class Renderer {
     s.add(this.particles.points);
   }
 
-  /** Makes, keeps or drops the meshes of the kites in `kiteInfo` (id -> KiteInfo). */
+  /**
+   * Keeps `this.kites` (id -> { info, color, shape }) in step with `kiteInfo`; kites of one
+   * shape (the same faces) share one instanced sail mesh and one instanced shadow, so a
+   * festival of 200 alike kites is two draw calls.
+   */
   syncKites(kiteInfo) {
     for (const [id, k] of this.kites) {
-      const info = kiteInfo.get(id);
-      if (!info || info !== k.info) {
-        this.scene.remove(k.mesh, k.shadow);
-        k.mesh.geometry.dispose();
-        k.mesh.material.dispose();
-        this.kites.delete(id);
-      }
+      if (kiteInfo.get(id) !== k.info) this.kites.delete(id);
     }
     for (const [id, info] of kiteInfo) {
       if (this.kites.has(id)) continue;
-      const geometry = sailGeometry(info.faces && info.faces.length ? info.faces : DEFAULT_FACES);
-      const color = new THREE.Color(info.color || '#d03030');
-      // A little of the colour glows by itself, so a sail seen against the light stays its colour.
-      const material = new THREE.MeshLambertMaterial({ color, emissive: color.clone().multiplyScalar(0.35), side: THREE.DoubleSide });
-      const mesh = new THREE.Mesh(geometry, material);
-      const shadow = new THREE.Mesh(geometry, this.shadowMaterial);
-      shadow.matrixAutoUpdate = false;
-      mesh.visible = shadow.visible = false;
-      this.scene.add(mesh, shadow);
-      this.kites.set(id, { mesh, shadow, info, color });
+      const faces = info.faces && info.faces.length ? info.faces : DEFAULT_FACES;
+      const key = JSON.stringify(faces);
+      let shape = this.shapes.get(key);
+      if (!shape) {
+        shape = new KiteShape(sailGeometry(faces), this.sailMaterial, this.shadowMaterial, this.scene);
+        this.shapes.set(key, shape);
+      }
+      this.kites.set(id, { info, color: new THREE.Color(info.color || '#d03030'), shape });
     }
   }
 
@@ -157,21 +161,16 @@ export class Renderer {
     this.syncKites(kiteInfo);
 
     const kites = state ? state.kites : new Map();
-    for (const [id, k] of this.kites) {
-      const s = kites.get(id);
-      const shown = !!s && !this.hideKites && (this.onlyKiteId === null || id === this.onlyKiteId);
-      k.mesh.visible = k.shadow.visible = shown;
-      if (!shown) continue;
-      k.mesh.position.set(...s.position);
-      k.mesh.quaternion.set(...s.orientation);
-      k.mesh.updateMatrix();
-      k.mesh.updateMatrixWorld();
-      k.shadow.matrix.multiplyMatrices(this.shadowProjection, k.mesh.matrix);
-      k.shadow.matrixWorldNeedsUpdate = true;
+    for (const shape of this.shapes.values()) shape.begin(kites.size);
+    for (const [id, s] of kites) {
+      const k = this.kites.get(id);
+      if (!k || !this.kiteShown(id)) continue;
+      k.shape.add(s.position, s.orientation, k.color, this.shadowProjection);
     }
+    for (const shape of this.shapes.values()) shape.end();
     this.drawLines(kites);
     this.drawTails(kites, extra.nowS);
-    this.pilots.update(kites, this.kites, ownKiteId);
+    this.pilots.update(kites, this.kites, ownKiteId, rig.mode === 'pilot');
     this.particles.update(state, extra);
     this.drawForces(state);
     this.gl.render(this.scene, cam);
@@ -298,6 +297,58 @@ function sailGeometry(faces) {
   g.computeBoundingSphere();
   return g;
 }
+
+/** The sails of every kite of one shape, and their shadows: two instanced meshes. */
+class KiteShape {
+  constructor(geometry, sailMaterial, shadowMaterial, scene) {
+    this.geometry = geometry;
+    this.sailMaterial = sailMaterial;
+    this.shadowMaterial = shadowMaterial;
+    this.scene = scene;
+    this.capacity = 0;
+    this.n = 0;
+    this.m = new THREE.Matrix4();
+    this.ms = new THREE.Matrix4();
+    this.q = new THREE.Quaternion();
+    this.p = new THREE.Vector3();
+  }
+
+  /** Starts a frame with room for `n` kites. */
+  begin(n) {
+    this.n = 0;
+    if (n <= this.capacity) return;
+    this.capacity = Math.max(n, this.capacity * 2, 8);
+    for (const mesh of [this.sail, this.shadow]) if (mesh) { this.scene.remove(mesh); mesh.dispose(); }
+    this.sail = new THREE.InstancedMesh(this.geometry, this.sailMaterial, this.capacity);
+    this.shadow = new THREE.InstancedMesh(this.geometry, this.shadowMaterial, this.capacity);
+    for (const mesh of [this.sail, this.shadow]) {
+      mesh.instanceMatrix.setUsage(THREE.DynamicDrawUsage);
+      mesh.frustumCulled = false;
+      mesh.count = 0;
+      this.scene.add(mesh);
+    }
+  }
+
+  add(position, orientation, color, shadowProjection) {
+    if (!this.sail) return;
+    const i = this.n++;
+    this.m.compose(this.p.set(position[0], position[1], position[2]),
+      this.q.set(orientation[0], orientation[1], orientation[2], orientation[3]), ONE);
+    this.sail.setMatrixAt(i, this.m);
+    this.sail.setColorAt(i, color);
+    this.shadow.setMatrixAt(i, this.ms.multiplyMatrices(shadowProjection, this.m));
+  }
+
+  end() {
+    if (!this.sail) return;
+    this.sail.count = this.shadow.count = this.n;
+    this.sail.instanceMatrix.needsUpdate = true;
+    this.shadow.instanceMatrix.needsUpdate = true;
+    if (this.sail.instanceColor) this.sail.instanceColor.needsUpdate = true;
+  }
+}
+
+const ONE = new THREE.Vector3(1, 1, 1);
 
 /** Line segments whose vertex buffer grows (doubling) and is otherwise reused. */
 class GrowingSegments {
@@ -483,11 +534,13 @@ class Pilots {
     }
   }
 
-  update(kites, meshes, ownKiteId) {
+  /** `hideOwn`: the pilot's camera stands behind one's own figure, which would fill the view. */
+  update(kites, meshes, ownKiteId, hideOwn) {
     this.grow(Math.max(kites.size, 1));
     let i = 0;
     const { m, q, v, s, c } = this;
     for (const [id, k] of kites) {
+      if (hideOwn && id === ownKiteId) continue;
       const h = k.hand;
       // The pilot stands half a metre upwind of the hand, the shoulder at 1.4 m.
       const fx = h[0] - 0.5;
@@ -601,7 +654,7 @@ export function speedColor(u, out) {
  */
 function makeSky() {
   const group = new THREE.Group();
-  const geometry = new THREE.SphereGeometry(3000, 32, 24);
+  const geometry = new THREE.SphereGeometry(SKY_M, 32, 24);
   const pos = geometry.attributes.position;
   const colors = new Float32Array(pos.count * 3);
   const zenith = new THREE.Color(0x2a62c4);
@@ -609,7 +662,7 @@ function makeSky() {
   const below = new THREE.Color(0xa8c0a0);
   const c = new THREE.Color();
   for (let i = 0; i < pos.count; i++) {
-    const y = pos.getY(i) / 3000;
+    const y = pos.getY(i) / SKY_M;
     if (y >= 0) c.copy(horizon).lerp(zenith, Math.pow(y, 0.6));
     else c.copy(horizon).lerp(below, Math.min(-y * 6, 1));
     c.toArray(colors, i * 3);
@@ -622,8 +675,8 @@ function makeSky() {
   // pixels the ground and kites already cover, which a software renderer would shade twice.
   dome.renderOrder = 10;
   group.add(dome);
-  const sunAt = SUN_DIR.clone().multiplyScalar(2500);
-  for (const [r, color, opacity] of [[260, 0xfff3c8, 0.25], [70, 0xffffff, 1]]) {
+  const sunAt = SUN_DIR.clone().multiplyScalar(SKY_M * 0.85);
+  for (const [r, color, opacity] of [[SKY_M * 0.087, 0xfff3c8, 0.25], [SKY_M * 0.023, 0xffffff, 1]]) {
     const disc = new THREE.Mesh(new THREE.CircleGeometry(r, 32), new THREE.MeshBasicMaterial({
       color, transparent: opacity < 1, opacity, depthWrite: false, fog: false,
     }));
@@ -659,7 +712,7 @@ function makeGround() {
   const tex = new THREE.CanvasTexture(c);
   tex.wrapS = tex.wrapT = THREE.RepeatWrapping;
   tex.minFilter = THREE.LinearMipmapNearestFilter;
-  const extentM = 3000;
+  const extentM = GROUND_M;
   tex.repeat.set(extentM / 10, extentM / 10);
   // Anisotropic filtering and per-pixel lighting over the whole ground cost a software
   // renderer most of its frame: plain mipmaps, and the light baked into the colour.
@@ -668,7 +721,7 @@ function makeGround() {
     new THREE.PlaneGeometry(extentM, extentM).rotateX(-Math.PI / 2),
     new THREE.MeshBasicMaterial({ map: tex, color: 0xd8e4c8 }),
   );
-  ground.position.set(extentM / 2 - 300, 0, 0);
+  ground.position.set(0, 0, 0);
   return ground;
 }
 
