@@ -575,7 +575,8 @@ const Y_AXIS = new THREE.Vector3(0, 1, 0);
  * Wind particles as points coloured by speed: blue slow, white at the ambient wind, red fast.
  * The server samples the same particles (a fixed stride of its array) every snapshot while
  * their count stays, so a particle's speed is its displacement between the two newest
- * snapshots over their time apart; where the counts differ the colour is the ambient one.
+ * snapshots over their time apart; where the counts differ, or the particles were reordered
+ * (most would move far faster than the wind), the colour is the ambient one.
  */
 class Particles {
   constructor() {
@@ -621,15 +622,26 @@ class Particles {
       const dt = prev ? (newest.tick - prev.tick) / (tickHz || 60) : 0;
       const paired = a && a.length === b.length && dt > 0;
       const ref = Math.max(windSpeed || 1, 0.5);
-      for (let i = 0, o = 0; i < n; i++, o += 3) {
+      // The server may reorder its particles (as its neighbour search sorts them): then index
+      // i is another particle in the next snapshot and "speeds" are jumps across the domain.
+      // Most particles far faster than the wind means that; then all show the ambient colour.
+      let jumps = 0;
+      const speeds = this.speeds && this.speeds.length >= n ? this.speeds : (this.speeds = new Float32Array(this.capacity));
+      for (let i = 0; i < n; i++) {
         let u = 1;
         if (paired && i < b.length) {
-          const sp = Math.hypot(b[i][0] - a[i][0], b[i][1] - a[i][1], b[i][2] - a[i][2]) / dt;
-          u = sp / ref;
+          u = Math.hypot(b[i][0] - a[i][0], b[i][1] - a[i][1], b[i][2] - a[i][2]) / dt / ref;
+          if (u > 3) jumps++;
         }
-        speedColor(u, this.c);
+        speeds[i] = u;
+      }
+      const believable = jumps < n / 4;
+      for (let i = 0, o = 0; i < n; i++, o += 3) {
+        speedColor(believable ? speeds[i] : 1, this.c);
         this.col[o] = this.c.r; this.col[o + 1] = this.c.g; this.col[o + 2] = this.c.b;
       }
+      /** Whether the last colours are speeds (false: ambient, particles not paired). */
+      this.speedsShown = paired && believable;
       this.colAttr.clearUpdateRanges();
       this.colAttr.addUpdateRange(0, n * 3);
       this.colAttr.needsUpdate = true;
