@@ -11,11 +11,12 @@
 //! - [`kite`]: rigid kites, their sensors and bridle (thesis ch. 6), and [`kite::tail`]: the
 //!   thesis' mass-spring tails (eq. 6.1) and the cheaper position-based ones.
 //! - [`aero`]: aerodynamics of the sail without SPH wind, one file per rung
-//!   ([`aero::table`]: Okamoto 2009).
+//!   ([`aero::table`]: Okamoto 2009; [`aero::plate`]: the flat plate from theory).
 //! - [`wind`]: the ambient wind ([`wind::ambient`], profile and gusts) and the SPH wind of
 //!   ch. 5 ([`wind::sph`]: equation of state, kernels, grid, pair loops, the Akinci coupling).
 //! - [`scene`]: TOML scene files into a [`World`]; [`limits`]: the bounds every layer shares;
 //!   [`input_script`]: timelines of pilots' input for headless runs (`kitefest sim --input`).
+//! - [`ground`]: the ground as a contact (grass friction) for line nodes, tail nodes and kites.
 //! - [`quarantine`]: non-finite and physically impossible state contained per kite and line.
 //! - [`reference`]: analytic references (catenary, hanging mass, hanging chain modes, Bessel J0).
 //! - [`rng`]: the one seeded generator (splitmix64).
@@ -23,6 +24,7 @@
 //! Conventions: SI units, y up, x downwind of the default wind, f32 state.
 
 pub mod aero;
+pub mod ground;
 pub mod input_script;
 pub mod kite;
 pub mod limits;

@@ -677,6 +677,17 @@ impl World {
             let link = k.pending_link;
             k.apply_link(&link, dt);
         }
+        // a kite the ground held up takes its line's node with it: the node is where the
+        // kite's bridle point is, not below the grass where the line's solve left it
+        for slot in &mut self.lines {
+            for &i in &slot.kites {
+                let k = &self.kites[i];
+                if k.grounded && k.node < slot.line.positions.len() {
+                    let s = k.state;
+                    slot.line.positions[k.node] = s.position + s.orientation * k.bridle_b;
+                }
+            }
+        }
     }
 
     /// Stage 7: tails from the kites' new poses.

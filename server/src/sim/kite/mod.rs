@@ -207,6 +207,11 @@ pub struct Kite {
     pub faces: Vec<Face>,
     /// Sensor positions in body axes, m (struct of arrays with the following).
     pub sensor_pos_b: Vec<Vec3>,
+    /// Farthest sensor, tail attachment or bridle point from the centre of gravity, m (below
+    /// this height the kite may touch the ground).
+    pub reach_m: f32,
+    /// Whether the ground held the kite up in its last step.
+    pub grounded: bool,
     pub sensor_area_m2: Vec<f32>,
     pub sensor_mass_kg: Vec<f32>,
     /// Aerodynamic force on each sensor, world axes, N: written by the table stage, or by the SPH
@@ -567,6 +572,12 @@ impl Kite {
             })
             .collect();
         let n_s = pos.len();
+        let reach_m = pos
+            .iter()
+            .chain(&tail_attach_b)
+            .chain(std::iter::once(&bridle_b))
+            .map(|p| p.length())
+            .fold(0.0, f32::max);
         let max_lanes = faces.iter().map(|f| f.lanes[0].len()).max().unwrap_or(0);
         Kite {
             id,
@@ -575,6 +586,8 @@ impl Kite {
             build,
             faces,
             sensor_pos_b: pos,
+            reach_m,
+            grounded: false,
             sensor_area_m2: area,
             sensor_mass_kg: sensor_mass,
             sensor_force: vec![Vec3::ZERO; n_s],
@@ -852,6 +865,26 @@ impl Kite {
         let dtheta = link.inv_inertia_world * link.arm.cross(p);
         let orientation = (Quat::from_scaled_axis(dtheta) * pr.orientation).normalize();
         let old = self.state;
+        let mut grounded = false;
+        // the kite on the ground (sim::ground): its lowest point (a sensor of the sail, a tail
+        // attachment or the bridle point, where the line meets it), where it reaches below, is
+        // put on the ground and the kite's slide held back by the grass
+        if position.y < self.reach_m {
+            let lowest = self
+                .sensor_pos_b
+                .iter()
+                .chain(&self.tail_attach_b)
+                .chain(std::iter::once(&self.bridle_b))
+                .map(|s| (orientation * *s).y)
+                .fold(f32::INFINITY, f32::min);
+            if position.y + lowest < crate::sim::ground::GROUND_Y_M {
+                let mut low = position + Vec3::Y * lowest;
+                let low_prev = old.position + Vec3::Y * lowest;
+                crate::sim::ground::contact(&mut low, low_prev);
+                position = low - Vec3::Y * lowest;
+                grounded = true;
+            }
+        }
         let mut dq = orientation * old.orientation.conjugate();
         if dq.w < 0.0 {
             dq = -dq;
@@ -862,6 +895,7 @@ impl Kite {
             velocity: (position - old.position) / dt,
             omega: dq.to_scaled_axis() / dt,
         };
+        self.grounded = grounded;
         self.line_force = link.force;
         self.tension_n = link.tension_n;
         self.node = link.node;

@@ -236,6 +236,13 @@ fn step_in(
         StrainLimiting::Sweep => sweep_strain_limit(line, kinds, links, last_limited),
     }
 
+    // the ground: free nodes that ended below it lie on it (sim::ground)
+    for i in 0..n {
+        if kinds[i] == NodeKind::Free {
+            crate::sim::ground::contact(&mut line.positions[i], x_old[i]);
+        }
+    }
+
     // 5. velocities and tensions
     for ((v, x), x0) in line
         .velocities

@@ -66,7 +66,11 @@ pub fn step_line(line: &mut Line, dt: f32, env: &LineEnv, hand: Vec3, links: &mu
             continue;
         }
         line.velocities[i] += dt * forces[i] / line.masses[i];
+        let before = line.positions[i];
         line.positions[i] += dt * line.velocities[i];
+        if crate::sim::ground::contact(&mut line.positions[i], before) {
+            line.velocities[i] = (line.positions[i] - before) / dt;
+        }
     }
     line.velocities[0] = (hand - line.positions[0]) / dt;
     line.positions[0] = hand;

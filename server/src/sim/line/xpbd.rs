@@ -156,6 +156,12 @@ pub fn step(line: &mut Line, dt: f32, env: &LineEnv, hand: Vec3, links: &mut [Bo
             }
         }
         for i in 0..n {
+            if w[i] > 0.0 && link_of[i].is_none() && x[i].y < crate::sim::ground::GROUND_Y_M as f64
+            {
+                let mut p = x[i].as_vec3();
+                crate::sim::ground::contact(&mut p, prev[i].as_vec3());
+                x[i] = p.as_dvec3();
+            }
             v[i] = (x[i] - prev[i]) / h;
         }
         t_hand += -lambda[0] / (h * h) / subs as f64;

@@ -132,7 +132,8 @@ impl TailChain {
             }
             pos[n - 1] = a;
         }
-        for ((p, v), q) in pos.iter().zip(vel.iter_mut()).zip(prev.iter()).skip(1) {
+        for ((p, v), q) in pos.iter_mut().zip(vel.iter_mut()).zip(prev.iter()).skip(1) {
+            crate::sim::ground::contact(p, *q);
             *v = (*p - *q) / dt;
         }
         // the kite feels the reaction of what held node 1 back

@@ -166,7 +166,11 @@ impl Tail {
                 }
             }
             for i in 1..n {
+                let before = self.positions[i];
                 self.positions[i] += h * self.velocities[i];
+                if crate::sim::ground::contact(&mut self.positions[i], before) {
+                    self.velocities[i] = (self.positions[i] - before) / h;
+                }
             }
         }
         force_sum / subs as f32
