@@ -60,6 +60,8 @@ fn env(wind: &AmbientWind, t: f32) -> LineEnv<'_> {
         air_density_kg_m3: AIR_DENSITY_KG_M3,
         wind,
         time_s: t,
+        // these rigs hang in the air (their lines reach below the hand at the origin)
+        ground_y_m: None,
     }
 }
 

@@ -433,6 +433,8 @@ fn run_steps(
             air_density_kg_m3: crate::sim::AIR_DENSITY_KG_M3,
             wind: &wind,
             time_s: t as f32,
+            // a lab rig in the air: its references are free catenaries and chains
+            ground_y_m: None,
         };
         let t0 = Instant::now();
         line.step(spec.dt_s as f32, &env, Vec3::ZERO, &mut []);

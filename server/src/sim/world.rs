@@ -833,5 +833,6 @@ fn line_env(wind: &AmbientWind, time_s: f32) -> LineEnv<'_> {
         air_density_kg_m3: AIR_DENSITY_KG_M3,
         wind,
         time_s,
+        ground_y_m: Some(crate::sim::ground::GROUND_Y_M),
     }
 }

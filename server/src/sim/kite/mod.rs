@@ -880,7 +880,11 @@ impl Kite {
             if position.y + lowest < crate::sim::ground::GROUND_Y_M {
                 let mut low = position + Vec3::Y * lowest;
                 let low_prev = old.position + Vec3::Y * lowest;
-                crate::sim::ground::contact(&mut low, low_prev);
+                crate::sim::ground::contact(
+                    &mut low,
+                    low_prev,
+                    Some(crate::sim::ground::GROUND_Y_M),
+                );
                 position = low - Vec3::Y * lowest;
                 grounded = true;
             }

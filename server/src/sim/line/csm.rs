@@ -212,6 +212,8 @@ fn step_in(
                 + (dt / line.masses[i]) * forces[i];
             line.velocities[i] = v;
             line.positions[i] = x_old[i] + dt * v;
+            // the ground, with friction, on the predicted move (sim::ground)
+            crate::sim::ground::contact(&mut line.positions[i], x_old[i], env.ground_y_m);
         }
     }
 
@@ -236,10 +238,10 @@ fn step_in(
         StrainLimiting::Sweep => sweep_strain_limit(line, kinds, links, last_limited),
     }
 
-    // the ground: free nodes that ended below it lie on it (sim::ground)
+    // the ground: a node the projection pulled below it is lifted back, without friction
     for i in 0..n {
         if kinds[i] == NodeKind::Free {
-            crate::sim::ground::contact(&mut line.positions[i], x_old[i]);
+            crate::sim::ground::lift(&mut line.positions[i], env.ground_y_m);
         }
     }
 

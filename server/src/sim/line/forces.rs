@@ -227,6 +227,7 @@ mod tests {
                     air_density_kg_m3: AIR_DENSITY_KG_M3,
                     wind: &wind,
                     time_s,
+                    ground_y_m: None,
                 };
                 external_forces_in(&line, &env, &mut scalar);
                 // SAFETY: this CPU has AVX (checked above).

@@ -68,7 +68,7 @@ pub fn step_line(line: &mut Line, dt: f32, env: &LineEnv, hand: Vec3, links: &mu
         line.velocities[i] += dt * forces[i] / line.masses[i];
         let before = line.positions[i];
         line.positions[i] += dt * line.velocities[i];
-        if crate::sim::ground::contact(&mut line.positions[i], before) {
+        if crate::sim::ground::contact(&mut line.positions[i], before, env.ground_y_m) {
             line.velocities[i] = (line.positions[i] - before) / dt;
         }
     }

@@ -202,6 +202,10 @@ pub struct LineEnv<'a> {
     pub wind: &'a AmbientWind,
     /// Simulated time, s (for gusts).
     pub time_s: f32,
+    /// Height of the ground that line and tail nodes lie on (`sim::ground`), m; `None` for a
+    /// rig hung in the air (the pinned and hanging lines of the line experiments, whose
+    /// references are free catenaries and chains).
+    pub ground_y_m: Option<f32>,
 }
 
 /// A rigid body attached at a line node, for one step (see the module doc).

@@ -108,6 +108,12 @@ pub fn step(line: &mut Line, dt: f32, env: &LineEnv, hand: Vec3, links: &mut [Bo
             } else if w[i] > 0.0 {
                 v[i] += h * accel[i];
                 x[i] += h * v[i];
+                // the ground, with friction, on the predicted move (sim::ground)
+                if let Some(ground) = env.ground_y_m.filter(|g| x[i].y < *g as f64) {
+                    let mut p = x[i].as_vec3();
+                    crate::sim::ground::contact(&mut p, prev[i].as_vec3(), Some(ground));
+                    x[i] = p.as_dvec3();
+                }
             }
         }
         x[0] = hand_start + (hand - hand_start) * (k as f64 / subs as f64);
@@ -156,11 +162,11 @@ pub fn step(line: &mut Line, dt: f32, env: &LineEnv, hand: Vec3, links: &mut [Bo
             }
         }
         for i in 0..n {
-            if w[i] > 0.0 && link_of[i].is_none() && x[i].y < crate::sim::ground::GROUND_Y_M as f64
-            {
-                let mut p = x[i].as_vec3();
-                crate::sim::ground::contact(&mut p, prev[i].as_vec3());
-                x[i] = p.as_dvec3();
+            // a node the solve pulled below the ground is lifted back, without friction
+            if let Some(ground) = env.ground_y_m {
+                if w[i] > 0.0 && link_of[i].is_none() && x[i].y < ground as f64 {
+                    x[i].y = ground as f64;
+                }
             }
             v[i] = (x[i] - prev[i]) / h;
         }

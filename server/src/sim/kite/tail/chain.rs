@@ -48,13 +48,16 @@ impl TailChain {
         rho: f32,
         attach_pos: Vec3,
         attach_vel: Vec3,
+        ground_y_m: Option<f32>,
     ) -> Vec3 {
         #[cfg(target_arch = "x86_64")]
         if is_x86_feature_detected!("avx") {
             // SAFETY: this CPU has AVX (checked just above).
-            return unsafe { self.step_avx(dt, gravity, wind, rho, attach_pos, attach_vel) };
+            return unsafe {
+                self.step_avx(dt, gravity, wind, rho, attach_pos, attach_vel, ground_y_m)
+            };
         }
-        self.step_in(dt, gravity, wind, rho, attach_pos, attach_vel)
+        self.step_in(dt, gravity, wind, rho, attach_pos, attach_vel, ground_y_m)
     }
 
     /// [`TailChain::step`] compiled for AVX: the same operations (no fused multiply-adds), so the
@@ -69,8 +72,9 @@ impl TailChain {
         rho: f32,
         attach_pos: Vec3,
         attach_vel: Vec3,
+        ground_y_m: Option<f32>,
     ) -> Vec3 {
-        self.step_in(dt, gravity, wind, rho, attach_pos, attach_vel)
+        self.step_in(dt, gravity, wind, rho, attach_pos, attach_vel, ground_y_m)
     }
 
     #[inline(always)]
@@ -82,6 +86,7 @@ impl TailChain {
         rho: f32,
         attach_pos: Vec3,
         attach_vel: Vec3,
+        ground_y_m: Option<f32>,
     ) -> Vec3 {
         let n = self.positions.len();
         if n < 2 {
@@ -105,6 +110,8 @@ impl TailChain {
             *v += dt * (gravity + k * rel.length() * rel);
             *q = *p;
             *p += dt * *v;
+            // the ground, with friction, on the predicted move (sim::ground)
+            crate::sim::ground::contact(p, *q, ground_y_m);
         }
         let mut pull_on_first = Vec3::ZERO;
         for _ in 0..TAIL_ITERATIONS {
@@ -133,7 +140,8 @@ impl TailChain {
             pos[n - 1] = a;
         }
         for ((p, v), q) in pos.iter_mut().zip(vel.iter_mut()).zip(prev.iter()).skip(1) {
-            crate::sim::ground::contact(p, *q);
+            // pulled below the ground by the segments: lifted, without friction
+            crate::sim::ground::lift(p, ground_y_m);
             *v = (*p - *q) / dt;
         }
         // the kite feels the reaction of what held node 1 back
@@ -194,9 +202,9 @@ mod tests {
             let (p, v) = at(t);
             let w = wind.velocity_at(p, t);
             let rho = AIR_DENSITY_KG_M3;
-            let fa = scalar.step_in(dt, gravity, w, rho, p, v);
+            let fa = scalar.step_in(dt, gravity, w, rho, p, v, Some(0.0));
             // SAFETY: this CPU has AVX (checked above).
-            let fb = unsafe { avx.step_avx(dt, gravity, w, rho, p, v) };
+            let fb = unsafe { avx.step_avx(dt, gravity, w, rho, p, v, Some(0.0)) };
             let bits = |f: Vec3, c: &TailChain| {
                 let mut b = vec![f.to_array().map(f32::to_bits)];
                 for x in [&c.positions, &c.velocities, &c.previous] {

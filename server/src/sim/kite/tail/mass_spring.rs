@@ -168,7 +168,7 @@ impl Tail {
             for i in 1..n {
                 let before = self.positions[i];
                 self.positions[i] += h * self.velocities[i];
-                if crate::sim::ground::contact(&mut self.positions[i], before) {
+                if crate::sim::ground::contact(&mut self.positions[i], before, env.ground_y_m) {
                     self.velocities[i] = (self.positions[i] - before) / h;
                 }
             }

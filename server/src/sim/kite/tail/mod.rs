@@ -122,6 +122,7 @@ impl TailBody {
                 env.air_density_kg_m3,
                 attach_pos,
                 attach_vel,
+                env.ground_y_m,
             ),
         }
     }
