@@ -86,10 +86,14 @@ mod tests {
         // above the ground: untouched
         let mut x = Vec3::new(2.0, 0.5, 2.0);
         assert!(!contact(&mut x, Vec3::ZERO, G));
+        assert_eq!(x, Vec3::new(2.0, 0.5, 2.0));
         // no ground: untouched however low
         let mut x = Vec3::new(2.0, -5.0, 2.0);
         assert!(!contact(&mut x, Vec3::ZERO, None));
+        assert!(!lift(&mut x, None));
         assert_eq!(x, Vec3::new(2.0, -5.0, 2.0));
-        assert_eq!(x, Vec3::new(2.0, 0.5, 2.0));
+        // lift: straight up, no friction
+        assert!(lift(&mut x, G));
+        assert_eq!(x, Vec3::new(2.0, 0.0, 2.0));
     }
 }

@@ -239,9 +239,9 @@ fn step_in(
     }
 
     // the ground: a node the projection pulled below it is lifted back, without friction
-    for i in 0..n {
-        if kinds[i] == NodeKind::Free {
-            crate::sim::ground::lift(&mut line.positions[i], env.ground_y_m);
+    for (x, kind) in line.positions.iter_mut().zip(kinds) {
+        if *kind == NodeKind::Free {
+            crate::sim::ground::lift(x, env.ground_y_m);
         }
     }
 

@@ -23,6 +23,19 @@ pub struct TailChain {
 
 const TAIL_ITERATIONS: usize = 4;
 
+/// What a tail chain feels in one step: gravity, the wind at the kite, the air's density and
+/// the ground it may lie on.
+#[derive(Debug, Clone, Copy)]
+pub struct ChainAir {
+    pub gravity: Vec3,
+    /// Wind velocity at the kite, m/s (one sample for the whole tail).
+    pub wind: Vec3,
+    /// Air density, kg/m^3.
+    pub rho: f32,
+    /// Height of the ground, m (`None`: no ground).
+    pub ground_y_m: Option<f32>,
+}
+
 impl TailChain {
     pub fn new(spec: &TailSpec, attach: Vec3, dir: Vec3) -> TailChain {
         let n = spec.segments + 1;
@@ -40,54 +53,31 @@ impl TailChain {
     }
 
     /// Steps the tail with its first node at `attach_pos`; returns its pull on the kite, N.
-    pub fn step(
-        &mut self,
-        dt: f32,
-        gravity: Vec3,
-        wind: Vec3,
-        rho: f32,
-        attach_pos: Vec3,
-        attach_vel: Vec3,
-        ground_y_m: Option<f32>,
-    ) -> Vec3 {
+    pub fn step(&mut self, dt: f32, air: &ChainAir, attach_pos: Vec3, attach_vel: Vec3) -> Vec3 {
         #[cfg(target_arch = "x86_64")]
         if is_x86_feature_detected!("avx") {
             // SAFETY: this CPU has AVX (checked just above).
-            return unsafe {
-                self.step_avx(dt, gravity, wind, rho, attach_pos, attach_vel, ground_y_m)
-            };
+            return unsafe { self.step_avx(dt, air, attach_pos, attach_vel) };
         }
-        self.step_in(dt, gravity, wind, rho, attach_pos, attach_vel, ground_y_m)
+        self.step_in(dt, air, attach_pos, attach_vel)
     }
 
     /// [`TailChain::step`] compiled for AVX: the same operations (no fused multiply-adds), so the
     /// same bits (tested on a tail in wind), in the three-operand encoding.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx")]
-    fn step_avx(
-        &mut self,
-        dt: f32,
-        gravity: Vec3,
-        wind: Vec3,
-        rho: f32,
-        attach_pos: Vec3,
-        attach_vel: Vec3,
-        ground_y_m: Option<f32>,
-    ) -> Vec3 {
-        self.step_in(dt, gravity, wind, rho, attach_pos, attach_vel, ground_y_m)
+    fn step_avx(&mut self, dt: f32, air: &ChainAir, attach_pos: Vec3, attach_vel: Vec3) -> Vec3 {
+        self.step_in(dt, air, attach_pos, attach_vel)
     }
 
     #[inline(always)]
-    fn step_in(
-        &mut self,
-        dt: f32,
-        gravity: Vec3,
-        wind: Vec3,
-        rho: f32,
-        attach_pos: Vec3,
-        attach_vel: Vec3,
-        ground_y_m: Option<f32>,
-    ) -> Vec3 {
+    fn step_in(&mut self, dt: f32, air: &ChainAir, attach_pos: Vec3, attach_vel: Vec3) -> Vec3 {
+        let ChainAir {
+            gravity,
+            wind,
+            rho,
+            ground_y_m,
+        } = *air;
         let n = self.positions.len();
         if n < 2 {
             return Vec3::ZERO;
@@ -201,10 +191,15 @@ mod tests {
             let t = step as f32 * dt;
             let (p, v) = at(t);
             let w = wind.velocity_at(p, t);
-            let rho = AIR_DENSITY_KG_M3;
-            let fa = scalar.step_in(dt, gravity, w, rho, p, v, Some(0.0));
+            let air = |wind| ChainAir {
+                gravity,
+                wind,
+                rho: AIR_DENSITY_KG_M3,
+                ground_y_m: Some(0.0),
+            };
+            let fa = scalar.step_in(dt, &air(w), p, v);
             // SAFETY: this CPU has AVX (checked above).
-            let fb = unsafe { avx.step_avx(dt, gravity, w, rho, p, v, Some(0.0)) };
+            let fb = unsafe { avx.step_avx(dt, &air(w), p, v) };
             let bits = |f: Vec3, c: &TailChain| {
                 let mut b = vec![f.to_array().map(f32::to_bits)];
                 for x in [&c.positions, &c.velocities, &c.previous] {

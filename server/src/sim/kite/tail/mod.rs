@@ -117,12 +117,14 @@ impl TailBody {
             TailBody::MassSpring(t) => t.step(dt, env, attach_pos, attach_vel),
             TailBody::Pbd(t) => t.step(
                 dt,
-                env.gravity,
-                wind,
-                env.air_density_kg_m3,
+                &chain::ChainAir {
+                    gravity: env.gravity,
+                    wind,
+                    rho: env.air_density_kg_m3,
+                    ground_y_m: env.ground_y_m,
+                },
                 attach_pos,
                 attach_vel,
-                env.ground_y_m,
             ),
         }
     }
