@@ -212,6 +212,8 @@ fn step_in(
                 + (dt / line.masses[i]) * forces[i];
             line.velocities[i] = v;
             line.positions[i] = x_old[i] + dt * v;
+            // the ground, with friction, on the predicted move (sim::ground)
+            crate::sim::ground::contact(&mut line.positions[i], x_old[i], env.ground_y_m);
         }
     }
 
@@ -234,6 +236,13 @@ fn step_in(
             }
         }
         StrainLimiting::Sweep => sweep_strain_limit(line, kinds, links, last_limited),
+    }
+
+    // the ground: a node the projection pulled below it is lifted back, without friction
+    for (x, kind) in line.positions.iter_mut().zip(kinds) {
+        if *kind == NodeKind::Free {
+            crate::sim::ground::lift(x, env.ground_y_m);
+        }
     }
 
     // 5. velocities and tensions
