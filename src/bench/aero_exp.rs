@@ -47,6 +47,14 @@ pub struct AeroArgs {
     /// SPH: simulated seconds (the force is averaged over the last 60 %).
     #[arg(long, default_value_t = 1.5)]
     pub seconds: f64,
+    /// `rectangle` (the plate), `box` (a box kite of four faces of this aspect ratio, each of half
+    /// the plate's area; on `vlm` also its faces alone: the interference) or `train` (`vlm`
+    /// only: two plates of a train, each alone and in the other's wake).
+    #[arg(long, default_value = "rectangle")]
+    pub shape: String,
+    /// `--shape train`: line between the two kites, m (thesis-train: 3).
+    #[arg(long, default_value_t = 3.0)]
+    pub train_spacing: f64,
     #[arg(long)]
     pub json: bool,
 }
@@ -101,9 +109,64 @@ pub fn run(a: AeroArgs) -> anyhow::Result<()> {
         wind_m_s: a.wind,
         sensors_per_side: a.sensors,
     };
+    let per_panel = match a.aero.as_str() {
+        "okamoto" | "table" => Some(AeroModel::Okamoto),
+        "plate" => Some(AeroModel::Plate),
+        "vlm" => Some(AeroModel::Vlm),
+        _ => None,
+    };
+    match a.shape.as_str() {
+        "rectangle" => {}
+        "box" => {
+            let m = per_panel.ok_or_else(|| {
+                anyhow::anyhow!("--shape box: on okamoto, plate or vlm (SPH box: not yet)")
+            })?;
+            let r = aero_exp::box_panels(spec, m);
+            if m == AeroModel::Vlm {
+                let i = aero_exp::box_interference(spec);
+                let out = serde_json::json!({ "result": r, "interference": i });
+                if a.json {
+                    println!("{}", serde_json::to_string_pretty(&out)?);
+                } else {
+                    println!(
+                        "box kite AR {} at {} deg on vlm: CL {:.4} CD {:.4}; faces alone CL {:.4} CD {:.4} (lift {:+.1} %, drag {:+.1} %)",
+                        a.aspect_ratio, a.alpha, i.kite.cl, i.kite.cd, i.faces_alone.cl,
+                        i.faces_alone.cd, 100.0 * i.lift_change, 100.0 * i.drag_change
+                    );
+                }
+                return Ok(());
+            }
+            return report(&a, &r);
+        }
+        "train" => {
+            anyhow::ensure!(
+                per_panel == Some(AeroModel::Vlm),
+                "--shape train: on vlm only (the other per-panel rungs see no wake)"
+            );
+            anyhow::ensure!(
+                a.train_spacing > 0.1 && a.train_spacing <= 1000.0,
+                "--train-spacing: {} outside (0.1, 1000] m",
+                a.train_spacing
+            );
+            let t = aero_exp::train_wake(spec, a.train_spacing);
+            if a.json {
+                println!("{}", serde_json::to_string_pretty(&t)?);
+            } else {
+                println!(
+                    "train at {} m: lower CL {:.4} CD {:.4} alone, {:.4} {:.4} in the wake; upper {:.4} {:.4} alone, {:.4} {:.4} in the wake (force {:+.2} %, {:+.2} %)",
+                    a.train_spacing, t.lower_alone.cl, t.lower_alone.cd, t.lower_in_wake.cl,
+                    t.lower_in_wake.cd, t.upper_alone.cl, t.upper_alone.cd, t.upper_in_wake.cl,
+                    t.upper_in_wake.cd, 100.0 * t.lower_change, 100.0 * t.upper_change
+                );
+            }
+            return Ok(());
+        }
+        s => anyhow::bail!("--shape: unknown `{s}` (rectangle, box, train)"),
+    }
     let r: PlateResult = match a.aero.as_str() {
         "okamoto" | "table" => aero_exp::plate_panels(spec, AeroModel::Okamoto),
         "plate" => aero_exp::plate_panels(spec, AeroModel::Plate),
+        "vlm" => aero_exp::plate_panels(spec, AeroModel::Vlm),
         "sph" => {
             let run = SphRun {
                 sim_s: a.seconds,
@@ -128,12 +191,16 @@ pub fn run(a: AeroArgs) -> anyhow::Result<()> {
             }
             aero_exp::plate_sph(spec, params, run, 1)
         }
-        other => anyhow::bail!("--aero: unknown model `{other}` (plate, okamoto, sph)"),
+        other => anyhow::bail!("--aero: unknown model `{other}` (plate, okamoto, vlm, sph)"),
     };
+    report(&a, &r)
+}
+
+fn report(a: &AeroArgs, r: &PlateResult) -> anyhow::Result<()> {
     if a.json {
-        println!("{}", serde_json::to_string(&r)?);
+        println!("{}", serde_json::to_string(r)?);
     } else {
-        println!("{}", serde_json::to_string_pretty(&r)?);
+        println!("{}", serde_json::to_string_pretty(r)?);
     }
     Ok(())
 }

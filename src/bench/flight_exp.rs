@@ -42,8 +42,9 @@ fn parse_aero(s: &str) -> anyhow::Result<AeroModel> {
     match s {
         "okamoto" | "table" => Ok(AeroModel::Okamoto),
         "plate" => Ok(AeroModel::Plate),
+        "vlm" => Ok(AeroModel::Vlm),
         "sph" => Ok(AeroModel::Sph),
-        _ => anyhow::bail!("--aero: unknown model `{s}` (okamoto, plate, sph)"),
+        _ => anyhow::bail!("--aero: unknown model `{s}` (okamoto, plate, vlm, sph)"),
     }
 }
 
@@ -149,7 +150,7 @@ fn flight_plan(quick: bool) -> FlightPlan {
 fn flight_specs(p: &FlightPlan) -> Vec<FlightSpec> {
     let spec = |wind_m_s: f64, aero: AeroModel, segments: Option<usize>| {
         let (settle_s, average_s) = match aero {
-            AeroModel::Okamoto | AeroModel::Plate => (p.t_settle, p.t_avg),
+            AeroModel::Okamoto | AeroModel::Plate | AeroModel::Vlm => (p.t_settle, p.t_avg),
             AeroModel::Sph => (p.s_settle, p.s_avg),
         };
         FlightSpec {

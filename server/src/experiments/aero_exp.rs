@@ -65,14 +65,29 @@ pub fn plate_orientation(alpha_deg: f64) -> Quat {
 
 /// The plate as a kite body on aerodynamics `aero`, posed and at rest.
 pub fn plate_kite(spec: &PlateSpec, aero: AeroModel) -> Kite {
+    held_kite(spec, aero, KiteShape::Rectangle)
+}
+
+/// A box kite held like the plate ([`plate_orientation`]): four faces of aspect ratio
+/// `spec.aspect_ratio`, each of half the plate's area, so that its two lifting faces have the
+/// plate's area [`PLATE_AREA_M2`], the reference of its coefficients.
+pub fn box_kite(spec: &PlateSpec, aero: AeroModel) -> Kite {
+    held_kite(spec, aero, KiteShape::Box)
+}
+
+fn held_kite(spec: &PlateSpec, aero: AeroModel, shape: KiteShape) -> Kite {
+    let face_area = match shape {
+        KiteShape::Rectangle => PLATE_AREA_M2,
+        KiteShape::Box => PLATE_AREA_M2 / 2.0,
+    };
     assert!(
         spec.aspect_ratio > 0.0 && (0.0..=90.0).contains(&spec.alpha_deg),
         "plate spec {spec:?}"
     );
-    let span = (PLATE_AREA_M2 * spec.aspect_ratio).sqrt() as f32;
-    let chord = (PLATE_AREA_M2 / spec.aspect_ratio).sqrt() as f32;
+    let span = (face_area * spec.aspect_ratio).sqrt() as f32;
+    let chord = (face_area / spec.aspect_ratio).sqrt() as f32;
     let build = KiteBuild {
-        shape: KiteShape::Rectangle,
+        shape,
         width_m: span,
         height_m: chord,
         areal_density_kg_m2: 0.2,
@@ -113,16 +128,25 @@ pub fn plate_table(spec: PlateSpec) -> PlateResult {
     plate_panels(spec, AeroModel::Okamoto)
 }
 
-/// Per-panel aerodynamics (`aero`: `Okamoto` or `Plate`) on the held plate. Cost: the wall time
+/// Per-panel aerodynamics (`aero`: `Okamoto`, `Plate` or `Vlm`) on the held plate. Cost: the wall time
 /// of one evaluation times 60 (one a step at 60 Hz), measured over repeated evaluations.
 pub fn plate_panels(spec: PlateSpec, aero: AeroModel) -> PlateResult {
+    held_panels(spec, aero, KiteShape::Rectangle)
+}
+
+/// [`plate_panels`] on the box kite of [`box_kite`].
+pub fn box_panels(spec: PlateSpec, aero: AeroModel) -> PlateResult {
+    held_panels(spec, aero, KiteShape::Box)
+}
+
+fn held_panels(spec: PlateSpec, aero: AeroModel, shape: KiteShape) -> PlateResult {
     assert!(aero.is_per_panel(), "{aero:?} is not a per-panel model");
-    let mut k = plate_kite(&spec, aero);
+    let mut k = held_kite(&spec, aero, shape);
     let wind = Vec3::X * spec.wind_m_s as f32;
     let reps = 2000;
     let t0 = Instant::now();
     for _ in 0..reps {
-        k.aero_table(std::hint::black_box(wind), AIR_DENSITY_KG_M3);
+        k.aero_panels(std::hint::black_box(wind), AIR_DENSITY_KG_M3);
     }
     let per_eval = t0.elapsed().as_secs_f64() / reps as f64;
     let (cl, cd) = coefficients(k.aero_force, &spec);
@@ -136,6 +160,97 @@ pub fn plate_panels(spec: PlateSpec, aero: AeroModel) -> PlateResult {
         substeps: 0.0,
         wall_per_sim_s: per_eval * 60.0,
         crossings: 0,
+    }
+}
+
+/// Lift and drag coefficients of a held kite, over `q` [`PLATE_AREA_M2`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct LiftDrag {
+    pub cl: f64,
+    pub cd: f64,
+}
+
+/// The box kite on `vlm` as one lattice against the sum of its faces alone (each face's
+/// lattice by itself): the interference of its faces.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct BoxInterference {
+    pub spec: PlateSpec,
+    /// All four faces in one lattice.
+    pub kite: LiftDrag,
+    /// Each face alone, summed.
+    pub faces_alone: LiftDrag,
+    /// `kite / faces_alone - 1` of lift and of drag.
+    pub lift_change: f64,
+    pub drag_change: f64,
+}
+
+pub fn box_interference(spec: PlateSpec) -> BoxInterference {
+    let wind = Vec3::X * spec.wind_m_s as f32;
+    let mut k = box_kite(&spec, AeroModel::Vlm);
+    k.aero_panels(wind, AIR_DENSITY_KG_M3);
+    let (cl, cd) = coefficients(k.aero_force, &spec);
+    k.vlm_faces_alone();
+    k.aero_panels(wind, AIR_DENSITY_KG_M3);
+    let (cl0, cd0) = coefficients(k.aero_force, &spec);
+    BoxInterference {
+        spec,
+        kite: LiftDrag { cl, cd },
+        faces_alone: LiftDrag { cl: cl0, cd: cd0 },
+        lift_change: cl / cl0 - 1.0,
+        drag_change: cd / cd0 - 1.0,
+    }
+}
+
+/// Two kites of a train on `vlm` (each the plate of `spec`), the upper `spacing_m` from the lower
+/// along a line at 50 degrees elevation (thesis-train: 3 m of line between its kites), each held
+/// at `spec.alpha_deg`: each kite's coefficients alone and in the other's wake.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TrainWake {
+    pub spec: PlateSpec,
+    pub spacing_m: f64,
+    pub lower_alone: LiftDrag,
+    pub lower_in_wake: LiftDrag,
+    pub upper_alone: LiftDrag,
+    pub upper_in_wake: LiftDrag,
+    /// `|F_wake - F_alone| / |F_alone|` of each kite's force.
+    pub lower_change: f64,
+    pub upper_change: f64,
+}
+
+/// Line elevation of [`train_wake`]'s pair, degrees.
+pub const TRAIN_ELEVATION_DEG: f32 = 50.0;
+
+pub fn train_wake(spec: PlateSpec, spacing_m: f64) -> TrainWake {
+    let wind = Vec3::X * spec.wind_m_s as f32;
+    let mut lower = plate_kite(&spec, AeroModel::Vlm);
+    let mut upper = plate_kite(&spec, AeroModel::Vlm);
+    let e = TRAIN_ELEVATION_DEG.to_radians();
+    upper.state.position =
+        lower.state.position + Vec3::new(e.cos(), e.sin(), 0.0) * spacing_m as f32;
+    lower.aero_panels(wind, AIR_DENSITY_KG_M3);
+    upper.aero_panels(wind, AIR_DENSITY_KG_M3);
+    let (la, ua) = (lower.aero_force, upper.aero_force);
+    // each in the other's wake, a few rounds to the mutual solution
+    for _ in 0..4 {
+        let lw = lower.vlm.as_ref().expect("vlm").wake.clone();
+        let uw = upper.vlm.as_ref().expect("vlm").wake.clone();
+        lower.aero_vlm(wind, Vec3::ZERO, AIR_DENSITY_KG_M3, &[&uw]);
+        upper.aero_vlm(wind, Vec3::ZERO, AIR_DENSITY_KG_M3, &[&lw]);
+    }
+    let (lw, uw) = (lower.aero_force, upper.aero_force);
+    let ld = |f: Vec3| {
+        let (cl, cd) = coefficients(f, &spec);
+        LiftDrag { cl, cd }
+    };
+    TrainWake {
+        spec,
+        spacing_m,
+        lower_alone: ld(la),
+        lower_in_wake: ld(lw),
+        upper_alone: ld(ua),
+        upper_in_wake: ld(uw),
+        lower_change: ((lw - la).length() / la.length()) as f64,
+        upper_change: ((uw - ua).length() / ua.length()) as f64,
     }
 }
 

@@ -96,7 +96,9 @@ pub struct KiteSpec {
     #[serde(default)]
     pub tails: TailSpec,
     /// `plate` (flat-plate theory per panel, the default), `okamoto` (Okamoto's coefficient
-    /// tables; `table` is its older name) or `sph` (SPH wind).
+    /// tables; `table` is its older name), `vlm` (a vortex lattice over the kite's faces, with the
+    /// plate's edge vortices and post-stall; the same aspect ratios as `plate`) or `sph` (SPH
+    /// wind).
     #[serde(default)]
     pub aero: AeroModel,
 }
@@ -471,16 +473,18 @@ impl Scene {
         }
         c.range(f("width_m"), k.width_m, 0.05, 20.0)?;
         c.range(f("height_m"), k.height_m, 0.05, 20.0)?;
-        if k.aero == AeroModel::Plate {
+        if matches!(k.aero, AeroModel::Plate | AeroModel::Vlm) {
             // each face of a flat or box kite is width_m (span) by height_m (chord)
             let ar = k.width_m / k.height_m;
             if !(PLATE_ASPECT_RATIO.0..=PLATE_ASPECT_RATIO.1).contains(&ar) {
                 return Err(c.bad(
                     f("aero"),
                     format!(
-                        "`plate` covers faces of aspect ratio (width_m / height_m) {} to {}, \
+                        "`{}` covers faces of aspect ratio (width_m / height_m) {} to {}, \
                          this kite's is {ar:.3}; use `okamoto` or change the kite's size",
-                        PLATE_ASPECT_RATIO.0, PLATE_ASPECT_RATIO.1
+                        k.aero.name(),
+                        PLATE_ASPECT_RATIO.0,
+                        PLATE_ASPECT_RATIO.1
                     ),
                 ));
             }

@@ -3,7 +3,8 @@
 //! ## The stages of [`World::step`], in order (each timed, see [`StageTimings`])
 //! 1. `inputs`: pilots' hand targets, hand velocities, reel rates and tugs; the gusts of this step.
 //! 2. `aero_table`: coefficient-table aerodynamics on the sensor panels of every kite on `plate`
-//!    or `okamoto` (both rungs run as an [`AeroTable`](super::aero::table::AeroTable) per face).
+//!    or `okamoto` (both rungs run as an [`AeroTable`](super::aero::table::AeroTable) per face),
+//!    and the vortex lattice of every kite on `vlm` ([`super::aero::vlm`]).
 //! 3. `wind_sph`: the SPH wind fills the sensor forces of `aero = "sph"` kites.
 //! 4. `kites_predict`: each kite gathers its forces and moments (eq. 6.2, 6.3) and predicts its pose.
 //! 5. `lines`: each line solves with its kites attached as bodies ([`BodyLink`]).
@@ -22,6 +23,7 @@ use std::time::Instant;
 use glam::{Quat, Vec3};
 use rayon::prelude::*;
 
+use super::aero::vlm::Wake;
 use super::kite::{AeroModel, Kite, KiteMount};
 use super::limits::{HAND_SPEED_MAX_M_S, REEL_RATE_MAX_M_S, TUG_DISTANCE_M, TUG_DURATION_S};
 use super::line::{BodyLink, Line, LineEnd, LineEnv, LineMethod, LineParams};
@@ -568,14 +570,43 @@ impl World {
     }
 
     /// Stage 2: per-panel aerodynamics of the `plate` and `okamoto` kites (each face's table), in
-    /// the wind at each kite.
+    /// the wind at each kite, and the vortex lattice of the `vlm` kites, each in the ambient wind
+    /// at its centre of gravity with the wind's vertical gradient there, and in the wakes the
+    /// other `vlm` kites of its line left last step (one step of lag keeps the kites independent
+    /// of each other within the stage).
     fn aero_table(&mut self) {
         let wind = &self.wind;
         let t = self.time_s() as f32;
         let par = self.parallel();
+        let mut wakes: Vec<(usize, u32, Wake)> = Vec::new();
+        for slot in &self.lines {
+            let on_vlm = |&&i: &&usize| self.kites[i].vlm.is_some();
+            if slot.kites.iter().filter(on_vlm).count() >= 2 {
+                for &i in slot.kites.iter().filter(on_vlm) {
+                    let k = &self.kites[i];
+                    let w = &k.vlm.as_ref().expect("a vlm kite").wake;
+                    wakes.push((k.line, k.id, w.clone()));
+                }
+            }
+        }
+        let wakes = &wakes;
         for_each_mut(&mut self.kites, par, |k| {
-            if k.build.aero.is_per_panel() {
-                k.aero_table(wind.velocity_at(k.state.position, t), AIR_DENSITY_KG_M3);
+            if !k.build.aero.is_per_panel() {
+                return;
+            }
+            let p = k.state.position;
+            let w = wind.velocity_at(p, t);
+            if k.vlm.is_some() {
+                let up = 0.5 * Vec3::Y;
+                let grad = wind.velocity_at(p + up, t) - wind.velocity_at(p - up, t);
+                let others: Vec<&Wake> = wakes
+                    .iter()
+                    .filter(|(l, id, _)| *l == k.line && *id != k.id)
+                    .map(|(_, _, w)| w)
+                    .collect();
+                k.aero_vlm(w, grad, AIR_DENSITY_KG_M3, &others);
+            } else {
+                k.aero_table(w, AIR_DENSITY_KG_M3);
             }
         });
     }

@@ -8,6 +8,9 @@
 //!   Helmbold's lift slope, Lamar's side-edge vortex lift by Polhamus' suction analogy, stall where
 //!   the centre section stalls, Hoerner's normal plate; tabulated once per face into an
 //!   [`table::AeroTable`].
+//! - [`vlm`]: a vortex lattice over all faces of a kite (`aero = "vlm"`), with the plate's side-edge
+//!   vortex lift and its post-stall, and the trailing wake of the other kites of its train.
 
 pub mod plate;
 pub mod table;
+pub mod vlm;

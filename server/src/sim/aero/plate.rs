@@ -107,7 +107,8 @@ pub struct PlatePolar {
     pub stall_deg: f32,
 }
 
-fn smoothstep(x: f32) -> f32 {
+/// `3 x^2 - 2 x^3` on [0, 1], clamped: the blends of this model and of the lattice's.
+pub fn smoothstep(x: f32) -> f32 {
     let x = x.clamp(0.0, 1.0);
     x * x * (3.0 - 2.0 * x)
 }

@@ -45,6 +45,7 @@ use super::line::{BodyLink, LineEnv};
 use super::quarantine::all_finite;
 
 pub mod tail;
+pub mod vortex;
 
 use tail::{TailBody, TailSpec};
 
@@ -61,6 +62,10 @@ pub enum AeroModel {
     /// against Okamoto's 0.119.
     #[default]
     Plate,
+    /// A vortex lattice over the kite's faces, with the plate's side-edge vortex lift and its
+    /// post-stall beyond the stall ([`super::aero::vlm`]): the faces of a kite and the kites of
+    /// a train see each other.
+    Vlm,
     /// SPH wind particles on the sensors (thesis ch. 5).
     Sph,
 }
@@ -69,7 +74,7 @@ impl AeroModel {
     /// Whether the kite's sensor forces come from coefficients per panel (the `aero_panels`
     /// stage), not from the SPH wind.
     pub fn is_per_panel(self) -> bool {
-        matches!(self, AeroModel::Okamoto | AeroModel::Plate)
+        matches!(self, AeroModel::Okamoto | AeroModel::Plate | AeroModel::Vlm)
     }
 
     /// The name a scene file gives it.
@@ -77,15 +82,17 @@ impl AeroModel {
         match self {
             AeroModel::Okamoto => "okamoto",
             AeroModel::Plate => "plate",
+            AeroModel::Vlm => "vlm",
             AeroModel::Sph => "sph",
         }
     }
 
     /// The coefficient table of one face of aspect ratio `ar` (span / chord): Okamoto's or the
-    /// plate model's. An SPH kite keeps Okamoto's (unused unless the kite is moved to a table).
+    /// plate model's (a `vlm` kite's post-stall). An SPH kite keeps Okamoto's (unused unless the
+    /// kite is moved to a table).
     pub fn face_table(self, ar: f32) -> AeroTable {
         match self {
-            AeroModel::Plate => PlatePolar::for_aspect_ratio(ar).table(),
+            AeroModel::Plate | AeroModel::Vlm => PlatePolar::for_aspect_ratio(ar).table(),
             AeroModel::Okamoto | AeroModel::Sph => AeroTable::for_aspect_ratio(ar),
         }
     }
@@ -251,6 +258,8 @@ pub struct Kite {
     pull_dir: Vec3,
     /// Scratch of the table stage: one face's panel weights (the largest face, padded).
     panel_weight: Vec<f32>,
+    /// The vortex lattice and its state, for a kite on `vlm`.
+    pub vlm: Option<vortex::VlmState>,
 }
 
 fn thin_aerofoil_primitive(s: f32) -> f32 {
@@ -567,6 +576,8 @@ impl Kite {
             })
             .collect();
         let n_s = pos.len();
+        let vlm = (build.aero == AeroModel::Vlm)
+            .then(|| vortex::VlmState::new(build.shape, &faces, &pos));
         let max_lanes = faces.iter().map(|f| f.lanes[0].len()).max().unwrap_or(0);
         Kite {
             id,
@@ -614,6 +625,7 @@ impl Kite {
             inv_mass_eff: Mat3::IDENTITY / mass_kg,
             pull_dir: toward_hand.normalize_or_zero(),
             panel_weight: vec![0.0; max_lanes],
+            vlm,
         }
     }
 
@@ -900,6 +912,9 @@ impl Kite {
 
     /// Back to the launch pose, at rest.
     pub fn reset(&mut self) {
+        if let Some(v) = &mut self.vlm {
+            v.wake.horseshoes.clear();
+        }
         self.state = self.launch;
         self.predicted = self.launch;
         self.tails = self.tails_launch.clone();
