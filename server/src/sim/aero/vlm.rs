@@ -46,6 +46,13 @@
 //! to its collocation points (the field of a wake a kite length away is smooth over a face). One
 //! step of lag: each kite solves alone, so the stage stays parallel and deterministic.
 //!
+//! ## Measured (`tests/vlm.rs`)
+//! Lift slope from 1 to 5 degrees: AR 2 through the kite's own 10 x 20 lattice 2.545 per rad,
+//! Helmbold 2.603 (-2.2 %); AR 6 on 8 x 48 4.265 against Helmbold's 4.529 (-5.8 %), converged in
+//! resolution. Helmbold's formula tends to the lifting-line slope at large aspect ratio, and a
+//! lattice (a lifting surface) lies below lifting-line theory there; at AR 6 the two differ by
+//! more than 5 %, at AR 2 and below they agree (the kites' faces are AR 0.67 and 1).
+//!
 //! ## Left out
 //! - The wake does not roll up or follow the local flow; within a kite it is planar and fixed to
 //!   the body, so sideslip is seen only through the sideslip law of step 5.

@@ -92,8 +92,8 @@ impl VlmState {
         let mut map = Vec::new();
         for (lf, f) in lattice.faces.iter().zip(faces) {
             let mut held = vec![Vec::new(); lf.nc * lf.ns];
-            for s in f.first..f.first + f.count {
-                let (u, x) = fractions(lf, sensor_pos_b[s]);
+            for (s, p) in sensor_pos_b.iter().enumerate().skip(f.first).take(f.count) {
+                let (u, x) = fractions(lf, *p);
                 let jp = ((x * lf.nc as f32) as usize).min(lf.nc - 1);
                 let ip = (((u + 0.5) * lf.ns as f32) as usize).min(lf.ns - 1);
                 held[jp * lf.ns + ip].push(s);
