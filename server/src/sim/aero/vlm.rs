@@ -142,10 +142,13 @@ pub fn segment_velocity(p: DVec3, a: DVec3, b: DVec3) -> DVec3 {
     let c = r1.cross(r2);
     let c2 = c.length_squared();
     let (l1, l2) = (r1.length(), r2.length());
-    if c2 < CORE_M * CORE_M * (b - a).length_squared() || l1 < CORE_M || l2 < CORE_M {
+    let r0 = b - a;
+    let l0 = r0.length_squared();
+    // a segment of no length (a wake leg from a trailing-edge point to itself), or a point on
+    // the segment's line
+    if l0 < CORE_M * CORE_M || c2 < CORE_M * CORE_M * l0 || l1 < CORE_M || l2 < CORE_M {
         return DVec3::ZERO;
     }
-    let r0 = b - a;
     c * (INV_4PI * r0.dot(r1 / l1 - r2 / l2) / c2)
 }
 
