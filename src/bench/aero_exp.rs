@@ -5,7 +5,7 @@
 
 use kitefest_server::experiments::aero_exp::{self, sph_with, PlateResult, PlateSpec, SphRun};
 use kitefest_server::sim::kite::AeroModel;
-use kitefest_server::sim::wind::sph::SphParams;
+use kitefest_server::sim::wind::sph::{Formulation, SphParams};
 
 #[derive(clap::Args)]
 pub struct AeroArgs {
@@ -40,6 +40,12 @@ pub struct AeroArgs {
     /// sensor-particle line as the thesis writes 5.15 (false).
     #[arg(long)]
     pub pressure_along_normal: Option<bool>,
+    /// SPH: `jet` (the thesis' emitter, the default) or `box` (a filled wind box with suction).
+    #[arg(long)]
+    pub formulation: Option<String>,
+    /// SPH box: background pressure over rho_0 c^2.
+    #[arg(long)]
+    pub background_pressure: Option<f64>,
     /// SPH: also split the force into its pressure (5.15), friction (5.17) and sheet-stop (5.2)
     /// parts, each into its components normal and tangential to the plate.
     #[arg(long)]
@@ -49,6 +55,15 @@ pub struct AeroArgs {
     pub seconds: f64,
     #[arg(long)]
     pub json: bool,
+}
+
+/// `jet` or `box`, as `[sph] formulation` takes it.
+pub fn parse_formulation(f: &str) -> anyhow::Result<Formulation> {
+    match f {
+        "jet" => Ok(Formulation::Jet),
+        "box" => Ok(Formulation::Box),
+        other => anyhow::bail!("--formulation: unknown `{other}` (jet, box)"),
+    }
 }
 
 pub fn run(a: AeroArgs) -> anyhow::Result<()> {
@@ -120,6 +135,16 @@ pub fn run(a: AeroArgs) -> anyhow::Result<()> {
             }
             if let Some(b) = a.pressure_along_normal {
                 params.sensor_pressure_along_normal = b;
+            }
+            if let Some(f) = &a.formulation {
+                params.formulation = parse_formulation(f)?;
+            }
+            if let Some(b) = a.background_pressure {
+                anyhow::ensure!(
+                    (0.0..=10.0).contains(&b),
+                    "--background-pressure: {b} outside [0, 10]"
+                );
+                params.background_pressure = b as f32;
             }
             if a.split {
                 let s = aero_exp::plate_split(spec, params, run);

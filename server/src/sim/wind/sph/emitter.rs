@@ -5,7 +5,7 @@
 
 use glam::Vec3;
 
-use super::SphWind;
+use super::{Formulation, SphWind};
 use crate::sim::wind::ambient::AmbientWind;
 
 impl SphWind {
@@ -16,6 +16,11 @@ impl SphWind {
     /// SPH.
     pub(super) fn partition_active(&mut self, ambient: &AmbientWind) {
         let n = self.positions.len();
+        if self.params.formulation == Formulation::Box {
+            // Every particle of the box is SPH: its buffers are cut off in the passes.
+            self.n_active = n;
+            return;
+        }
         let region = match self.region(ambient) {
             Some(r) if self.open => r,
             _ => {
@@ -144,7 +149,7 @@ impl SphWind {
             self.primed = true;
             self.emit_accum_m = 0.0;
             let mut s = 0.0;
-            while s < region.s_kite - 2.0 * d {
+            while s < region.fill_m {
                 self.emit_layer(&region, s, ambient, time_s);
                 s += d;
             }
@@ -182,7 +187,10 @@ impl SphWind {
         crate::sim::rng::signed_unit_f32(&mut self.rng)
     }
 
-    fn region(&self, ambient: &AmbientWind) -> Option<Region> {
+    /// The emitter's frame and the region around the kites: for the jet the emitter's square
+    /// around the kites' cross-section and the long region behind them; for the box the box
+    /// itself (its upwind face is the emitter plane), lifted to stand on the ground at worst.
+    pub(super) fn region(&self, ambient: &AmbientWind) -> Option<Region> {
         if self.focus.is_empty() {
             return None;
         }
@@ -205,6 +213,29 @@ impl SphWind {
             b0 = b0.min(f.dot(e2));
             b1 = b1.max(f.dot(e2));
         }
+        if p.formulation == Formulation::Box {
+            let (s_emit, s_end) = (s0 - p.box_upstream_m, s1 + p.box_downstream_m);
+            let (mut b0, mut b1) = (b0 - p.box_half_height_m, b1 + p.box_half_height_m);
+            // The box stands on the ground at worst (e2 is up for a horizontal wind).
+            if b0 < 0.0 && e2.y > 0.9 {
+                (b0, b1) = (0.0, b1 - b0);
+            }
+            return Some(Region {
+                u,
+                e1,
+                e2,
+                s_emit,
+                fill_m: s_end - s_emit,
+                s_end,
+                s_active: s_end,
+                a0: a0 - p.box_half_width_m,
+                a1: a1 + p.box_half_width_m,
+                b0,
+                b1,
+                margin: 0.0,
+                spacing: p.spacing_m,
+            });
+        }
         let half = 0.5 * p.emitter_side_m;
         let s_emit = s0 - p.emitter_upstream_m;
         Some(Region {
@@ -212,7 +243,7 @@ impl SphWind {
             e1,
             e2,
             s_emit,
-            s_kite: p.emitter_upstream_m,
+            fill_m: p.emitter_upstream_m - 2.0 * p.spacing_m,
             s_end: s1 + p.region_downstream_m,
             s_active: s1 + p.active_downstream_m,
             a0: a0 - half,
@@ -253,40 +284,41 @@ fn layer_dims(region: &Region, d: f32) -> (usize, usize) {
 }
 
 /// The emitter's frame and the box around the kites in which particles live.
-struct Region {
+pub(super) struct Region {
     /// Along the wind, across it (horizontal), and the third axis.
-    u: Vec3,
-    e1: Vec3,
-    e2: Vec3,
+    pub u: Vec3,
+    pub e1: Vec3,
+    pub e2: Vec3,
     /// Emitter plane, along `u`, m.
-    s_emit: f32,
-    /// Distance from the emitter to the first kite, m.
-    s_kite: f32,
+    pub s_emit: f32,
+    /// How far downstream of the emitter the first step fills, m (the jet: to just upstream of
+    /// the first kite; the box: the whole box).
+    pub fill_m: f32,
     /// Retirement plane downstream, along `u`, m.
-    s_end: f32,
+    pub s_end: f32,
     /// Start of the far wake, along `u`, m.
-    s_active: f32,
+    pub s_active: f32,
     /// Emitter cross-section along e1 and e2, m.
-    a0: f32,
-    a1: f32,
-    b0: f32,
-    b1: f32,
-    margin: f32,
-    spacing: f32,
+    pub a0: f32,
+    pub a1: f32,
+    pub b0: f32,
+    pub b1: f32,
+    pub margin: f32,
+    pub spacing: f32,
 }
 
 impl Region {
     fn point(&self, s: f32, a: f32, b: f32) -> Vec3 {
         self.u * s + self.e1 * a + self.e2 * b
     }
-    fn emitter_centre(&self) -> Vec3 {
+    pub fn emitter_centre(&self) -> Vec3 {
         self.point(
             self.s_emit,
             0.5 * (self.a0 + self.a1),
             0.5 * (self.b0 + self.b1),
         )
     }
-    fn contains(&self, p: Vec3) -> bool {
+    pub fn contains(&self, p: Vec3) -> bool {
         let (s, a, b) = (p.dot(self.u), p.dot(self.e1), p.dot(self.e2));
         p.y >= 0.0
             && s >= self.s_emit - 2.0 * self.spacing

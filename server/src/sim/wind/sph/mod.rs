@@ -37,8 +37,10 @@ pub mod pairs;
 mod emitter;
 mod params;
 mod passes;
+mod wind_box;
 
-pub use params::{Eos, SphParams};
+pub use params::{Eos, Formulation, SphParams};
+use wind_box::BoxFrame;
 
 /// Particles per parallel work unit; fixed so results do not depend on the thread count.
 const CHUNK: usize = 512;
@@ -144,6 +146,10 @@ pub struct SphWind {
     primed: bool,
     /// This step's inflow buffer: wind direction, end of the buffer along it (m), wind speed.
     inflow: Option<(Vec3, f32, Vec3)>,
+    /// This step's box (the `box` formulation).
+    box_frame: Option<BoxFrame>,
+    /// The ambient wind at this step's time (the box's buffers move with it).
+    wind_now: Option<crate::sim::wind::ambient::WindAtTime>,
     rng: u64,
     last_max_accel: f32,
     /// Largest speed at which two neighbours approached in the last sub-step, m/s.
@@ -205,6 +211,8 @@ impl SphWind {
             emit_accum_m: 0.0,
             primed: false,
             inflow: None,
+            box_frame: None,
+            wind_now: None,
             rng: seed ^ 0x9e37_79b9_7f4a_7c15,
             last_max_accel: 0.0,
             last_max_approach: 0.0,
@@ -318,14 +326,26 @@ impl SphWind {
         self.sensor_acc.clear();
         self.sensor_acc.resize(sensors.len(), [0.0; 3]);
         self.inflow = None;
+        self.box_frame = None;
+        self.wind_now = Some(ambient.at_time(time_s));
         if self.open {
-            stats.retired = self.retire(dt_s, ambient, time_s);
-            stats.emitted = self.emit(dt_s, ambient, time_s);
-            self.inflow = self.inflow_buffer(ambient, time_s);
+            if self.params.formulation == Formulation::Box {
+                stats.retired = self.retire_box(ambient);
+                stats.emitted = self.emit(dt_s, ambient, time_s);
+                self.box_frame = self.box_frame(ambient, time_s);
+            } else {
+                stats.retired = self.retire(dt_s, ambient, time_s);
+                stats.emitted = self.emit(dt_s, ambient, time_s);
+                self.inflow = self.inflow_buffer(ambient, time_s);
+            }
         }
         self.partition_active(ambient);
         stats.active = self.n_active;
-        let ambient_speed = self.inflow.map_or(0.0, |(_, _, v)| v.length());
+        let ambient_speed = match (self.inflow, self.box_frame) {
+            (Some((_, _, v)), _) => v.length(),
+            (None, Some(b)) => b.wind_speed_m_s,
+            _ => 0.0,
+        };
         let n_sub = self.substep_count(dt_s, ambient_speed, sensors);
         let dts = dt_s / n_sub as f32;
         let mut on_wind = [0.0f64; 3];

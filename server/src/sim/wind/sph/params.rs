@@ -21,6 +21,20 @@
 //! Gravity does not act on the wind: in the atmosphere it is balanced by the ambient pressure
 //! gradient, which a finite stream cannot represent.
 
+/// How the wind's particles are laid out and bounded (`[sph] formulation`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Formulation {
+    /// The thesis' emitter (7.2): a free jet laid upstream of the kites, pressure clamped at zero
+    /// (suction would make the jet contract), a ballistic far wake.
+    #[default]
+    Jet,
+    /// A wind box around the kites filled at rest density, with inflow, lateral and outflow
+    /// buffers and a background pressure, so gauge pressure may go negative (a lee-side suction):
+    /// see `super::wind_box`.
+    Box,
+}
+
 /// Parameters of the SPH wind. [`SphParams::thesis`] is the thesis' preset, air-matched.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -83,6 +97,20 @@ pub struct SphParams {
     pub region_margin_m: f32,
     /// Emitter jitter, share of the spacing (seeded).
     pub jitter: f32,
+    /// `jet` (the thesis' emitter, the default) or `box` (a filled wind box with suction).
+    pub formulation: Formulation,
+    /// Box: distance of the inflow face upstream of the most upstream kite centre, m.
+    pub box_upstream_m: f32,
+    /// Box: distance of the outflow face downstream of the last kite centre, m.
+    pub box_downstream_m: f32,
+    /// Box: half of the box's width across the wind (horizontal) beyond the kites' centres, m.
+    pub box_half_width_m: f32,
+    /// Box: half of the box's height beyond the kites' centres, m.
+    pub box_half_height_m: f32,
+    /// Box: background pressure p_b over rho_0 c^2 (the pressure is
+    /// `p = c^2 (rho - rho_0) + p_b`; at 1 it is `c^2 rho`, an isothermal gas that is never in
+    /// tension). The sensors feel the gauge pressure `p - p_b`, which may be negative.
+    pub background_pressure: f32,
 }
 
 impl Default for SphParams {
@@ -129,7 +157,22 @@ impl SphParams {
             active_downstream_m: 3.0,
             region_margin_m: 1.0,
             jitter: 0.02,
+            formulation: Formulation::Jet,
+            box_upstream_m: 1.2,
+            box_downstream_m: 1.8,
+            box_half_width_m: 1.4,
+            box_half_height_m: 1.4,
+            background_pressure: 1.0,
         }
+    }
+
+    /// Particles a box of these parameters holds around one kite at rest density.
+    pub fn box_particles(&self) -> f64 {
+        let vol = (self.box_upstream_m + self.box_downstream_m) as f64
+            * 4.0
+            * self.box_half_width_m as f64
+            * self.box_half_height_m as f64;
+        vol / (self.spacing_m as f64).powi(3)
     }
 
     /// h, kernel support radius, m.

@@ -17,7 +17,9 @@ use rayon::prelude::*;
 use super::akinci::{crossing, Coupling, SensorSet};
 use super::grid::{NeighbourGrid, Stencil};
 use super::pairs::{pair_forces, Candidates, Packed, PairConsts, PairIsa};
+use super::wind_box::{BoxFrame, Zone};
 use super::{Chunk, SphWind, StepStats, CHUNK};
+use crate::sim::wind::ambient::WindAtTime;
 
 impl SphWind {
     /// Counting sort into cells and permutation of the particle arrays into cell order.
@@ -93,6 +95,7 @@ impl SphWind {
         let sx = &self.sensor_x0;
         let vol = &sensors.volumes;
         let h2 = k.h2;
+        let bf = self.box_frame;
         if self.stencil.as_ref().is_none_or(|(c, _)| *c != grid.cell_m) {
             self.stencil = Some((grid.cell_m, Stencil::new(k.h_m, grid.cell_m)));
         }
@@ -129,6 +132,7 @@ impl SphWind {
                 for li in 0..rho.len() {
                     let xi = pos[lo + li];
                     ch.nbr_start.push(len as u32);
+                    let buffer = bf.is_some_and(|b| b.zone(xi) != Zone::Interior);
                     // Sum of (h^2 - r^2)^3 over the particles within h (5.4; itself included).
                     let sum_w = cand.neighbours(xi, &mut ch.nbr, &mut len, &mut ch.ranges);
                     ch.sen_start.push(ch.sen.len() as u32);
@@ -143,10 +147,24 @@ impl SphWind {
                             }
                         }
                     });
-                    let r = m * k.poly6_alpha1 * sum_w + rho0 * sum_s;
+                    let mut r = m * k.poly6_alpha1 * sum_w + rho0 * sum_s;
+                    if buffer {
+                        // A buffer particle moves as its face prescribes and feels no pair
+                        // force (its list is dropped), but pushes back on the interior where it
+                        // is compressed; where it is short of neighbours (the box's outer face)
+                        // it stands at the ambient pressure, so the faces do not pull.
+                        len = ch.nbr_start[li] as usize;
+                        ch.sen.truncate(ch.sen_start[li] as usize);
+                        r = r.max(rho0);
+                    }
                     let p = eos.pressure(r);
                     rho[li] = r;
-                    pt[li] = p.max(0.0) / (r * r);
+                    // The jet clamps at zero (a free jet cannot pull); the box adds its
+                    // background pressure and keeps the sign.
+                    pt[li] = match bf {
+                        Some(b) => (p + b.background_pa) / (r * r),
+                        None => p.max(0.0) / (r * r),
+                    };
                     pk[li].rho = rho[li];
                     pk[li].pt = pt[li];
                 }
@@ -188,6 +206,7 @@ impl SphWind {
         let pc = self.pair_consts();
         let isa = self.isa;
         let n_chunks = n.div_ceil(CHUNK);
+        let background_pa = self.box_frame.map_or(0.0, |b| b.background_pa);
         self.accels[..n]
             .par_chunks_mut(CHUNK)
             .zip(self.chunks[..n_chunks].par_iter_mut())
@@ -207,6 +226,13 @@ impl SphWind {
                         pt: pti,
                     } = pk[i];
                     let list = &ch.nbr[ch.nbr_start[li] as usize..ch.nbr_start[li + 1] as usize];
+                    if list.is_empty() {
+                        // A buffer particle of the box (every other lists itself).
+                        *acc_i = Vec3::ZERO;
+                        continue;
+                    }
+                    // The sensors feel the gauge pressure (the box's may be negative).
+                    let pt_gauge = pti - background_pa / (rhoi * rhoi);
                     let (mut a, visc, app) = pair_forces(isa, pk, i, list, &pc);
                     max_app = max_app.max(app);
                     a += visc * (mu / rhoi);
@@ -225,7 +251,7 @@ impl SphWind {
                             rho0 * vol[su],
                             m,
                             rhoi,
-                            pti,
+                            pt_gauge,
                         );
                         f_s += f;
                         ch.sensor_forces.push((s, -f));
@@ -268,6 +294,8 @@ impl SphWind {
             dts,
             accels: &self.accels,
             inflow: self.inflow,
+            box_frame: self.box_frame,
+            wind_now: self.wind_now,
             sheet: Sheet {
                 grid: &self.sensor_grid,
                 x0: &self.sensor_x0,
@@ -297,6 +325,9 @@ struct Advance<'a> {
     dts: f32,
     accels: &'a [Vec3],
     inflow: Option<(Vec3, f32, Vec3)>,
+    /// The box's zones and the ambient wind its inflow and lateral buffers move with.
+    box_frame: Option<BoxFrame>,
+    wind_now: Option<WindAtTime>,
     sheet: Sheet<'a>,
 }
 
@@ -315,8 +346,16 @@ impl Advance<'_> {
 
     /// Position and velocity of particle `i` (at `x0`, moving at `v0`) after the sub-step.
     fn particle(&self, i: usize, x0: Vec3, v0: Vec3, ch: &mut Chunk) -> (Vec3, Vec3) {
-        let mut v = match self.inflow {
-            Some((u, s_end, v_amb)) if x0.dot(u) < s_end => v_amb,
+        let mut v = match (self.inflow, self.box_frame) {
+            (Some((u, s_end, v_amb)), _) if x0.dot(u) < s_end => v_amb,
+            (_, Some(b)) => match b.zone(x0) {
+                Zone::Interior => v0 + self.accels[i] * self.dts,
+                Zone::Outflow if b.outflow_own_velocity => b.outflow_velocity(v0),
+                Zone::Inflow | Zone::Lateral | Zone::Outflow => self
+                    .wind_now
+                    .expect("the box's step sets the wind")
+                    .velocity_at(x0),
+            },
             _ => v0 + self.accels[i] * self.dts,
         };
         let mut x1 = x0 + v * self.dts;
