@@ -8,6 +8,7 @@
 use std::time::Instant;
 
 use kitefest_server::experiments::sph_block::cpu_s;
+use kitefest_server::sim::wind::sph::pairs::{Isa, PairIsa};
 use kitefest_server::sim::world::STAGES;
 use kitefest_server::sim::{Scene, World};
 use serde_json::json;
@@ -32,6 +33,13 @@ pub struct StepArgs {
     /// SPH scenes: make every wind particle SPH (no ballistic far wake), to measure that cost.
     #[arg(long)]
     pub sph_all: bool,
+    /// SPH scenes: `jet` or `box` in place of the scene's `[sph] formulation`.
+    #[arg(long)]
+    pub formulation: Option<String>,
+    /// SPH scenes: the pair loops' instruction set, `scalar`, `avx2` or `avx512` (default: the
+    /// widest this CPU runs).
+    #[arg(long)]
+    pub isa: Option<String>,
 }
 
 /// SPH figures summed over the timed steps.
@@ -63,7 +71,20 @@ pub fn run(a: StepArgs) -> anyhow::Result<()> {
     if a.sph_all {
         scene.sph.active_downstream_m = f32::INFINITY;
     }
+    if let Some(f) = &a.formulation {
+        scene.sph.formulation = super::aero_exp::parse_formulation(f)?;
+        scene.validate(&a.scene.display().to_string())?;
+    }
     let mut world = World::from_scene(&scene);
+    if let Some(isa) = &a.isa {
+        let isa = match isa.as_str() {
+            "scalar" => Isa::Scalar,
+            "avx2" => Isa::Avx2,
+            "avx512" => Isa::Avx512,
+            other => anyhow::bail!("--isa: unknown `{other}` (scalar, avx2, avx512)"),
+        };
+        world.set_sph_isa(PairIsa::new(isa)?);
+    }
     let dt = world.dt() as f64;
     for _ in 0..(a.warmup / dt).round() as u64 {
         world.step(&[]);

@@ -421,6 +421,53 @@ impl Scene {
         )?;
         c.range("sph.region_margin_m".into(), p.region_margin_m, 0.0, 20.0)?;
         c.range("sph.jitter".into(), p.jitter, 0.0, 0.5)?;
+        c.range("sph.box_upstream_m".into(), p.box_upstream_m, 0.0, 50.0)?;
+        c.range("sph.box_downstream_m".into(), p.box_downstream_m, 0.0, 50.0)?;
+        c.range("sph.box_half_width_m".into(), p.box_half_width_m, 0.0, 50.0)?;
+        c.range(
+            "sph.box_half_height_m".into(),
+            p.box_half_height_m,
+            0.0,
+            50.0,
+        )?;
+        c.range(
+            "sph.background_pressure".into(),
+            p.background_pressure,
+            0.0,
+            10.0,
+        )?;
+        if p.formulation == super::wind::sph::Formulation::Box {
+            // the buffers are a kernel support thick on each face: the interior needs room
+            let h = p.support_m();
+            for (field, extent) in [
+                ("sph.box_upstream_m", p.box_upstream_m + p.box_downstream_m),
+                ("sph.box_half_width_m", 2.0 * p.box_half_width_m),
+                ("sph.box_half_height_m", 2.0 * p.box_half_height_m),
+            ] {
+                if extent < 4.0 * h {
+                    return Err(c.bad(
+                        field.into(),
+                        format!(
+                            "the box is {extent} m across there, less than 4 kernel supports \
+                             ({} m): no interior is left between its buffers",
+                            4.0 * h
+                        ),
+                    ));
+                }
+            }
+            // the box is filled at rest density: its lattice must fit the particle cap
+            let fill = p.box_particles();
+            if fill > p.max_particles as f64 {
+                return Err(c.bad(
+                    "sph.box_half_width_m".into(),
+                    format!(
+                        "the box holds {fill:.0} particles at sph.spacing_m = {} m, more than \
+                         sph.max_particles ({})",
+                        p.spacing_m, p.max_particles
+                    ),
+                ));
+            }
+        }
         // one emitted layer must leave room for the stream: at 1 mm spacing a 1.6 m square is
         // 2.6 M particles a layer, and a 30 000-particle wind would emit nothing
         let per_layer = (p.emitter_side_m / p.spacing_m).ceil().powi(2);

@@ -390,6 +390,13 @@ impl World {
         self.sph.as_ref().map(|w| &w.last_stats)
     }
     /// The SPH wind itself (for tools and tests).
+    /// Runs the SPH wind's pair loops with `isa` (nothing without SPH wind).
+    pub fn set_sph_isa(&mut self, isa: super::wind::sph::pairs::PairIsa) {
+        if let Some(w) = self.sph.as_mut() {
+            w.set_isa(isa);
+        }
+    }
+
     pub fn sph_wind(&self) -> Option<&SphWind> {
         self.sph.as_ref()
     }
