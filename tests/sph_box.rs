@@ -37,8 +37,9 @@ fn plate_sensors(alpha_deg: f64) -> (SensorSet, Vec3) {
     let mut sensors = SensorSet::new();
     for f in &k.faces {
         let n = rot * f.normal_b;
-        for i in f.first..f.first + f.count {
-            sensors.push(pos[i], Vec3::ZERO, k.sensor_mass_kg[i], n, 0);
+        let range = f.first..f.first + f.count;
+        for (x, m) in pos[range.clone()].iter().zip(&k.sensor_mass_kg[range]) {
+            sensors.push(*x, Vec3::ZERO, *m, n, 0);
         }
     }
     (sensors, k.state.position)

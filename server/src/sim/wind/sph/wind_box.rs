@@ -34,7 +34,7 @@
 //!   sum), and with every particle in SPH the pair loops are the whole budget. Its cost is
 //!   accuracy: the `p_b` term is a regularising force of `p_b / rho` times the kernel sum's
 //!   gradient, which re-orders a disturbed lattice acoustically and is damped by the artificial
-//!   viscosity (measured in docs/RESULTS.md).
+//!   viscosity (measured in docs/sph-box.md).
 //! - The sensors (Akinci coupling, unchanged) feel the gauge pressure `p - p_b`, which is negative
 //!   where the flow is faster than the ambient wind: the lee face of a plate pulls.
 
