@@ -72,7 +72,7 @@ const app = {
   /** Views sent (protocol v2). */
   viewsSent: 0,
 };
-app.renderer = new Renderer(app.canvas, $('labels'), { antialias: params.get('aa') !== '0' });
+app.renderer = new Renderer(app.canvas, $('labels'), { antialias: wantAntialias(params.get('aa')) });
 app.controls = new Controls(app.canvas);
 app.controls.bindButtons({ reelIn: $('reel-in'), reelOut: $('reel-out'), tug: $('tug') });
 // For the end-to-end test and for curious users in the console.
@@ -404,3 +404,23 @@ if (MODES.includes(params.get('camera'))) app.camera.setMode(params.get('camera'
 showCameraMode();
 connect();
 requestAnimationFrame(frame);
+
+/**
+ * Multisampling unless the page asks otherwise (`?aa=0|1`) or WebGL runs on a software renderer
+ * (SwiftShader, llvmpipe: a machine without a GPU, or headless Chromium), where it halves the
+ * frame rate: measured in headless Chromium at 1280x800, festival pilot view, 6-8 frames/s with
+ * it and 13-14 without.
+ */
+function wantAntialias(asked) {
+  if (asked === '0') return false;
+  if (asked === '1') return true;
+  try {
+    const gl = document.createElement('canvas').getContext('webgl2') || document.createElement('canvas').getContext('webgl');
+    const info = gl && gl.getExtension('WEBGL_debug_renderer_info');
+    const name = info ? String(gl.getParameter(info.UNMASKED_RENDERER_WEBGL)) : '';
+    gl?.getExtension('WEBGL_lose_context')?.loseContext();
+    return !/swiftshader|llvmpipe|software/i.test(name);
+  } catch {
+    return true;
+  }
+}
