@@ -18,6 +18,8 @@ use tokio_tungstenite::{MaybeTlsStream, WebSocketStream};
 
 /// How long a connection may take to be welcomed.
 const WELCOME_TIMEOUT: Duration = Duration::from_secs(10);
+/// Time between attempts to resume a dropped session.
+const RESUME_RETRY: Duration = Duration::from_millis(500);
 
 /// What a client asks for in its hello.
 #[derive(Debug, Clone)]
@@ -27,6 +29,8 @@ pub struct JoinParams {
     pub name: String,
     pub role: Role,
     pub passcode: Option<String>,
+    /// The resume token of an earlier welcome, to take that session up again.
+    pub resume_token: Option<String>,
 }
 
 /// A message from the server, after decoding.
@@ -87,6 +91,7 @@ impl Client {
             room: p.room.clone(),
             passcode: p.passcode.clone(),
             role: p.role,
+            resume_token: p.resume_token.clone(),
         };
         ws.send(Message::binary(codec::encode_client(&hello)))
             .await?;
@@ -128,6 +133,45 @@ impl Client {
 
     pub fn welcome(&self) -> &Welcome {
         self.decoder.welcome()
+    }
+
+    /// After this client's connection dropped: joins again with its resume token, retrying
+    /// every half second while the room's grace period lasts. The new client flies the same
+    /// kite when [`Client::welcome`]'s `kite_id` is the old one (the room gives a new kite
+    /// when the grace has run out).
+    pub async fn resume(&self, p: &JoinParams) -> anyhow::Result<Client> {
+        let w = self.welcome();
+        let Some(token) = w.resume_token.clone() else {
+            bail!("this session has no resume token");
+        };
+        let params = JoinParams {
+            name: w.name.clone(),
+            resume_token: Some(token),
+            ..p.clone()
+        };
+        let until = Instant::now() + Duration::from_secs_f32(w.resume_grace_s.max(0.0));
+        loop {
+            match Client::join(&params).await {
+                Ok(c) => return Ok(c),
+                Err(e) if Instant::now() >= until => {
+                    return Err(e.context("no resume within the grace period"))
+                }
+                Err(e) => tracing::debug!("resume failed, retrying: {e:#}"),
+            }
+            tokio::time::sleep(RESUME_RETRY).await;
+        }
+    }
+
+    /// Drops the TCP connection without a close frame (as a network failure would): the
+    /// server holds a pilot's session for a resume.
+    pub fn abort(self) {
+        if let MaybeTlsStream::Plain(s) = self.ws.get_ref() {
+            // A zero linger makes the close a reset, as when a cable is pulled (deprecated in
+            // tokio because it blocks on close when non-zero; zero does not block).
+            #[allow(deprecated)]
+            let _ = s.set_linger(Some(Duration::ZERO));
+        }
+        drop(self);
     }
 
     /// The next server message. Snapshots are decoded here and acknowledged as soon as no

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use crossterm::event::{self, Event as TermEvent, KeyCode, KeyEventKind, KeyModifiers};
 use crossterm::{cursor, execute, queue, style, terminal};
-use kitefest_protocol::msg::{Input, Role};
+use kitefest_protocol::msg::{ErrorCode, Input, Role};
 use kitefest_protocol::quant::KiteState;
 use tokio::sync::mpsc;
 
@@ -53,10 +53,11 @@ pub fn run(a: FlyArgs) -> anyhow::Result<()> {
             name: a.name.clone(),
             role: Role::Pilot,
             passcode: a.passcode.clone(),
+            resume_token: None,
         };
         let client = Client::join(&params).await?;
         let _term = TerminalGuard::enter()?;
-        fly(client).await
+        fly(client, &params).await
     })
 }
 
@@ -173,7 +174,17 @@ struct View {
     last_input: Input,
 }
 
-async fn fly(mut client: Client) -> anyhow::Result<()> {
+/// Whether a connection that ended so is worth resuming: it dropped, or the server gave up on
+/// a slow reader; not when the server refused what this client sent or shut down.
+fn resumable(end: &Incoming) -> bool {
+    match end {
+        Incoming::Closed(_) => true,
+        Incoming::Error { code, .. } => *code == ErrorCode::TooSlow,
+        _ => false,
+    }
+}
+
+async fn fly(mut client: Client, params: &JoinParams) -> anyhow::Result<()> {
     let mut keys = spawn_key_reader();
     let mut controls = Controls::default();
     let mut view = View::default();
@@ -219,11 +230,23 @@ async fn fly(mut client: Client) -> anyhow::Result<()> {
                 draw(&client, &view)?;
             }
             // The next server message.
-            msg = client.recv() => match msg? {
+            msg = client.recv() => match msg.unwrap_or_else(|e| Incoming::Closed(format!("{e:#}"))) {
                 Incoming::Snapshot { .. } => view.snapshots += 1,
                 Incoming::Pong { rtt } => view.rtt = Some(rtt),
                 Incoming::BadSnapshot { error, .. } => view.last_error = Some(error.to_string()),
                 Incoming::Events(ev) => view.last_event = ev.last().map(describe_event),
+                end if resumable(&end) && client.welcome().resume_token.is_some() => {
+                    // The connection dropped: take the session up again with its token.
+                    view.last_error = Some(format!("connection lost ({end:?}), resuming"));
+                    draw(&client, &view)?;
+                    let kite = client.welcome().kite_id;
+                    client = client.resume(params).await?;
+                    view.last_event = Some(if client.welcome().kite_id == kite {
+                        "resumed: same kite".into()
+                    } else {
+                        "the grace period had run out: a new kite".into()
+                    });
+                }
                 Incoming::Error { code, message } => {
                     anyhow::bail!("the server refused: {code:?}: {message}")
                 }
@@ -243,6 +266,7 @@ fn describe_event(e: &kitefest_protocol::msg::Event) -> String {
         Event::KiteAdded { kite } => format!("kite {} ({}) launched", kite.id, kite.name),
         Event::KiteRemoved { kite_id } => format!("kite {kite_id} landed"),
         Event::KiteReset { kite_id, reason } => format!("kite {kite_id} reset: {reason}"),
+        Event::PilotStatus { kite_id, status } => format!("kite {kite_id}: {status:?}"),
     }
 }
 

@@ -44,6 +44,10 @@ pub struct ServeArgs {
     /// A WebSocket that sends no message for this long is closed, ms.
     #[arg(long, value_name = "MS", default_value_t = 30_000)]
     pub idle_timeout_ms: u64,
+    /// A pilot whose connection drops keeps its kite this long for a resume with its token,
+    /// seconds (0: the kite leaves at once).
+    #[arg(long, value_name = "S", default_value_t = 30.0)]
+    pub resume_grace_s: f32,
 }
 
 impl Default for ServeArgs {
@@ -60,6 +64,7 @@ impl Default for ServeArgs {
             max_sph_rooms: 1,
             upgrade_timeout_ms: 10_000,
             idle_timeout_ms: 30_000,
+            resume_grace_s: 30.0,
         }
     }
 }
@@ -86,6 +91,11 @@ impl ServeArgs {
         c.limits.max_clients_per_room = self.max_clients;
         c.limits.upgrade_timeout = std::time::Duration::from_millis(self.upgrade_timeout_ms);
         c.limits.idle_timeout = std::time::Duration::from_millis(self.idle_timeout_ms);
+        anyhow::ensure!(
+            self.resume_grace_s.is_finite() && (0.0..=3600.0).contains(&self.resume_grace_s),
+            "--resume-grace-s: must be in [0, 3600] seconds"
+        );
+        c.limits.resume_grace = std::time::Duration::from_secs_f32(self.resume_grace_s);
         c.validate().map_err(
             |kitefest_server::config::ConfigError::Invalid { field, problem }| {
                 // The configuration's fields that flags set carry the flags' names.

@@ -236,6 +236,7 @@ async fn bad_hellos_are_refused_with_a_reason() {
         room: "festival".into(),
         passcode: None,
         role: Role::Pilot,
+        resume_token: None,
     };
     let no_room = hello("no-such-room", Role::Pilot, None);
     let missing_scene = hello("thesis-single", Role::Spectator, None);

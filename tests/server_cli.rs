@@ -126,6 +126,7 @@ fn sigterm_closes_every_websocket_with_a_close_frame_and_exits_cleanly() {
             room: "festival".into(),
             passcode: None,
             role: kitefest_protocol::msg::Role::Spectator,
+            resume_token: None,
         };
         ws.send(Message::Binary(
             kitefest_protocol::codec::encode_client(&hello).into(),

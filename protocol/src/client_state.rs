@@ -148,6 +148,9 @@ mod tests {
                 ranges: QuantRanges::default(),
                 rooms: vec![],
             },
+            resume_token: None,
+            resume_grace_s: 30.0,
+            name: "ada".into(),
         }
     }
 

@@ -32,6 +32,10 @@ pub enum ClientMsg {
         #[serde(default)]
         passcode: Option<String>,
         role: Role,
+        /// The `resume_token` of an earlier welcome: a pilot whose connection dropped gets its
+        /// kite, line and name back within the room's grace period. Nil or absent: a new session.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        resume_token: Option<String>,
     },
     /// String-pull input of a pilot; applied at the room's next tick. Ignored from spectators.
     Input(Input),
@@ -86,6 +90,16 @@ pub struct Welcome {
     pub tick_hz: f32,
     pub snapshot_hz: f32,
     pub room: RoomInfo,
+    /// Pilots only: 32 hex digits (128 random bits) to send as `hello.resume_token` after a
+    /// dropped connection; `None` for spectators.
+    #[serde(default)]
+    pub resume_token: Option<String>,
+    /// How long the room holds a dropped pilot's kite for a resume, seconds.
+    #[serde(default)]
+    pub resume_grace_s: f32,
+    /// The name this client has in the room, unique there (a second "ada" is "ada 2").
+    #[serde(default)]
+    pub name: String,
 }
 
 /// The static description of a room: what does not change from snapshot to snapshot.
@@ -151,6 +165,20 @@ pub enum Event {
         kite_id: KiteId,
         reason: String,
     },
+    /// A pilot's connection dropped (`reconnecting`: the kite holds its last input for the
+    /// grace period) or it came back (`flying`).
+    PilotStatus {
+        kite_id: KiteId,
+        status: PilotStatus,
+    },
+}
+
+/// What [`Event::PilotStatus`] says of a pilot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PilotStatus {
+    Reconnecting,
+    Flying,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

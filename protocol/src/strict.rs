@@ -51,6 +51,7 @@ struct Fields {
     room: Option<Str>,
     passcode: Option<Option<Str>>,
     role: Option<Str>,
+    resume_token: Option<Option<Str>>,
     seq: Option<u32>,
     hand_target: Option<Option<[f32; 3]>>,
     hand_velocity: Option<Option<[f32; 3]>>,
@@ -93,6 +94,7 @@ impl<'de> Visitor<'de> for MsgVisitor {
                 "room" => put(m, &mut f.room, &key)?,
                 "passcode" => put(m, &mut f.passcode, &key)?,
                 "role" => put(m, &mut f.role, &key)?,
+                "resume_token" => put(m, &mut f.resume_token, &key)?,
                 "seq" => put(m, &mut f.seq, &key)?,
                 "hand_target" => put(m, &mut f.hand_target, &key)?,
                 "hand_velocity" => put(m, &mut f.hand_velocity, &key)?,
@@ -124,6 +126,7 @@ impl Fields {
                 room: need(self.room, "room", k)?.0,
                 passcode: self.passcode.flatten().map(|s| s.0),
                 role: role(need(self.role, "role", k)?)?,
+                resume_token: self.resume_token.flatten().map(|s| s.0),
             },
             "input" => ClientMsg::Input(Input {
                 seq: need(self.seq, "seq", k)?,
@@ -175,6 +178,7 @@ mod tests {
                 room: "festival".into(),
                 passcode: Some("x".into()),
                 role: Role::Spectator,
+                resume_token: None,
             },
             ClientMsg::Input(Input {
                 seq: 3,
@@ -283,7 +287,24 @@ mod tests {
         let hello = decode_client(&mp(json!({"type": "hello", "version": 1, "name": "a",
             "room": "festival", "passcode": null, "role": "pilot"})))
         .expect("decodes");
-        assert!(matches!(hello, ClientMsg::Hello { passcode: None, .. }));
+        assert!(matches!(
+            hello,
+            ClientMsg::Hello {
+                passcode: None,
+                resume_token: None,
+                ..
+            }
+        ));
+        let hello = decode_client(&mp(json!({"type": "hello", "version": 1, "name": "a",
+            "room": "festival", "role": "pilot", "resume_token": "00ff"})))
+        .expect("decodes");
+        assert!(
+            matches!(hello, ClientMsg::Hello { resume_token: Some(t), .. } if t == "00ff")
+        );
+        // A token that is not a string is refused.
+        assert!(decode_client(&mp(json!({"type": "hello", "version": 1, "name": "a",
+            "room": "festival", "role": "pilot", "resume_token": 7})))
+        .is_err());
         let hello = decode_client(&mp(json!({"type": "hello", "version": 1, "name": "a",
             "room": "festival", "role": "spectator"})))
         .expect("decodes");

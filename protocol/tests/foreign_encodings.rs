@@ -22,7 +22,8 @@ fn hello_without_passcode_from_python_decodes() {
             name: "py".into(),
             room: "festival".into(),
             passcode: None,
-            role: Role::Pilot
+            role: Role::Pilot,
+            resume_token: None,
         }
     );
 }

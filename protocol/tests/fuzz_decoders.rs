@@ -21,6 +21,7 @@ fn corpus() -> (Vec<Vec<u8>>, QuantState) {
         room: "festival".into(),
         passcode: Some("p".into()),
         role: Role::Spectator,
+        resume_token: None,
     }));
     msgs.push(encode_client(&ClientMsg::Input(Input {
         seq: 1,

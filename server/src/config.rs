@@ -124,6 +124,10 @@ pub struct Limits {
     /// Wind particles and sensor forces at most in a snapshot of an SPH room.
     pub max_wind_particles: usize,
     pub max_sensor_forces: usize,
+    /// A pilot whose connection ends without a normal close keeps its kite (flying on its last
+    /// input, shown `reconnecting`) this long for a hello with its resume token; then the kite
+    /// leaves as if the pilot had. Zero: no resume, the kite leaves at once.
+    pub resume_grace: Duration,
 }
 
 impl Default for Limits {
@@ -150,6 +154,7 @@ impl Default for Limits {
             room_idle_close: Duration::from_secs(30),
             max_wind_particles: 512,
             max_sensor_forces: 128,
+            resume_grace: Duration::from_secs(30),
         }
     }
 }

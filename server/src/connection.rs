@@ -101,6 +101,9 @@ struct Conn {
     epoch: Instant,
     /// The room's counters once joined.
     room_metrics: Option<Arc<RoomMetrics>>,
+    /// The client closed with code 1000 or with no code: it left, and its session is not held
+    /// for a resume.
+    goodbye: bool,
 }
 
 impl Conn {
@@ -136,23 +139,19 @@ impl Conn {
             ));
         }
         match frame {
-            Message::Binary(bytes) => match decode_client(&bytes) {
+            Message::Binary(bytes) => match decode_frame(&bytes) {
                 Ok(msg) => Ok(Inbound::Msg(msg)),
-                Err(DecodeError::TooLarge(n, max)) => Err(close(
-                    ErrorCode::TooLarge,
-                    format!("message of {n} bytes exceeds the limit of {max} bytes"),
-                )),
-                Err(DecodeError::Malformed(why)) => Err(close(
-                    ErrorCode::Malformed,
-                    format!("not a client message: {why}"),
-                )),
+                Err((code, why)) => Err(close(code, why)),
             },
             Message::Text(_) => Err(close(
                 ErrorCode::Malformed,
                 "text frame: messages are binary MessagePack",
             )),
             Message::Ping(_) | Message::Pong(_) => Ok(Inbound::Control),
-            Message::Close(_) => Ok(Inbound::Ended(Ended::Clean)),
+            Message::Close(frame) => {
+                self.goodbye = frame.as_ref().is_none_or(|f| f.code == 1000);
+                Ok(Inbound::Ended(Ended::Clean))
+            }
         }
     }
 
@@ -183,6 +182,69 @@ impl Conn {
             .await;
         }
     }
+}
+
+/// A binary frame as a client message, or the error code and message that close the
+/// connection.
+pub fn decode_frame(bytes: &[u8]) -> Result<ClientMsg, (ErrorCode, String)> {
+    decode_client(bytes).map_err(|e| match e {
+        DecodeError::TooLarge(n, max) => (
+            ErrorCode::TooLarge,
+            format!("message of {n} bytes exceeds the limit of {max} bytes"),
+        ),
+        DecodeError::Malformed(why) => (
+            ErrorCode::Malformed,
+            format!("not a client message: {why}"),
+        ),
+    })
+}
+
+/// What a hello asks for that no room needs to judge: the protocol version and a room name.
+pub fn check_hello(version: u16, room: &str, rooms: &[String]) -> Result<(), (ErrorCode, String)> {
+    if version != PROTOCOL_VERSION {
+        return Err((
+            ErrorCode::VersionMismatch,
+            format!("client speaks protocol {version}, this server {PROTOCOL_VERSION}"),
+        ));
+    }
+    if room.is_empty() {
+        return Err((
+            ErrorCode::NoSuchRoom,
+            format!("the hello names no room (rooms: {})", rooms.join(", ")),
+        ));
+    }
+    Ok(())
+}
+
+/// What a message of a joined client asks for.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Action {
+    /// An input for the room (checked and clamped).
+    Input(Input),
+    Ack(kitefest_protocol::Tick),
+    /// A pong to send back.
+    Pong(u64),
+    /// Nothing (a spectator's input).
+    Nothing,
+}
+
+/// The connection's handling of one message after the welcome, without the socket: what it
+/// asks for, or the error that closes the connection.
+pub fn on_message(
+    msg: ClientMsg,
+    role: Role,
+    ranges: &QuantRanges,
+) -> Result<Action, (ErrorCode, String)> {
+    Ok(match msg {
+        ClientMsg::Hello { .. } => return Err((ErrorCode::Protocol, "a second hello".into())),
+        // Spectators only watch: their inputs are dropped here, before the room.
+        ClientMsg::Input(_) if role != Role::Pilot => Action::Nothing,
+        ClientMsg::Input(input) => {
+            Action::Input(check_input(input, ranges).map_err(|why| (ErrorCode::Malformed, why))?)
+        }
+        ClientMsg::Ack { tick } => Action::Ack(tick),
+        ClientMsg::Ping { nonce } => Action::Pong(nonce),
+    })
 }
 
 /// Classifies an error of the WebSocket layer by its type: the client's end, an oversize
@@ -239,6 +301,7 @@ pub async fn serve(ws: WebSocket, ctx: ConnContext, peer: IpAddr) {
         bucket,
         epoch,
         room_metrics: None,
+        goodbye: false,
     };
     let reason = match run(&mut conn, &ctx, peer).await {
         Ok(Ended::Clean) => "client_closed",
@@ -287,6 +350,7 @@ async fn run(conn: &mut Conn, ctx: &ConnContext, peer: IpAddr) -> Result<Ended, 
         room,
         passcode,
         role,
+        resume_token,
     } = hello
     else {
         return Err(close(
@@ -294,22 +358,8 @@ async fn run(conn: &mut Conn, ctx: &ConnContext, peer: IpAddr) -> Result<Ended, 
             "the first message must be a hello",
         ));
     };
-    if version != PROTOCOL_VERSION {
-        return Err(close(
-            ErrorCode::VersionMismatch,
-            format!("client speaks protocol {version}, this server {PROTOCOL_VERSION}"),
-        ));
-    }
     let room_name = room;
-    if room_name.is_empty() {
-        return Err(close(
-            ErrorCode::NoSuchRoom,
-            format!(
-                "the hello names no room (rooms: {})",
-                ctx.rooms.available().join(", ")
-            ),
-        ));
-    }
+    check_hello(version, &room_name, &ctx.rooms.available()).map_err(|(c, m)| close(c, m))?;
     // Guesses at a passcode are limited per address, before the room sees them.
     let guarded = ctx.rooms.config().passcodes.contains_key(&room_name);
     if guarded && !ctx.passcode_throttle.take(peer, ctx.started.elapsed()) {
@@ -341,6 +391,7 @@ async fn run(conn: &mut Conn, ctx: &ConnContext, peer: IpAddr) -> Result<Ended, 
             name: name.clone(),
             role,
             passcode: passcode.clone(),
+            resume_token: resume_token.clone(),
             link: ChannelLink {
                 frames: frames_tx,
                 kick: Some(kick_tx),
@@ -380,7 +431,12 @@ async fn run(conn: &mut Conn, ctx: &ConnContext, peer: IpAddr) -> Result<Ended, 
         kick,
     };
     let result = joined(conn, &mut session, welcome, &mut shutdown).await;
-    let _ = room.commands.send(RoomCmd::Leave { player }).await;
+    // A goodbye ends the session; any other end holds a pilot's for a resume.
+    let end = match conn.goodbye {
+        true => RoomCmd::Leave { player },
+        false => RoomCmd::Disconnect { player },
+    };
+    let _ = room.commands.send(end).await;
     result
 }
 
@@ -456,23 +512,20 @@ async fn joined(
                 if matches!(inbound, Inbound::Msg(_)) {
                     idle.as_mut().reset(Instant::now() + idle_timeout);
                 }
-                match inbound {
+                let msg = match inbound {
                     Inbound::Ended(how) => return Ok(how),
-                    Inbound::Control => {}
-                    Inbound::Msg(ClientMsg::Hello { .. }) => return Err(close(ErrorCode::Protocol, "a second hello")),
-                    Inbound::Msg(ClientMsg::Input(input)) => {
-                        // Spectators only watch: their inputs are dropped here, before the room.
-                        if role == Role::Pilot {
-                            let input = check_input(input, ranges).map_err(|why| close(ErrorCode::Malformed, why))?;
-                            send_cmd(room, RoomCmd::Input { player, input }).await?;
-                        }
-                    }
-                    Inbound::Msg(ClientMsg::Ack { tick }) => send_cmd(room, RoomCmd::Ack { player, tick }).await?,
-                    Inbound::Msg(ClientMsg::Ping { nonce }) => {
+                    Inbound::Control => continue,
+                    Inbound::Msg(msg) => msg,
+                };
+                match on_message(msg, role, ranges).map_err(|(c, m)| close(c, m))? {
+                    Action::Input(input) => send_cmd(room, RoomCmd::Input { player, input }).await?,
+                    Action::Ack(tick) => send_cmd(room, RoomCmd::Ack { player, tick }).await?,
+                    Action::Pong(nonce) => {
                         if conn.send_msg(&ServerMsg::Pong { nonce }).await.is_err() {
                             return Ok(Ended::Aborted);
                         }
                     }
+                    Action::Nothing => {}
                 }
             }
         }

@@ -12,6 +12,8 @@
 //! - [`edge_io`]: the TCP edge under HTTP: the upgrade deadline and the lingering close.
 //! - [`http`]: the axum router (`/`, `/ws`, `/healthz`, `/metrics`) and
 //!   [`http::run`]`(listener, config, shutdown)`.
+//! - [`session_fuzz`]: a seeded fuzzer of whole sessions through the connection's message
+//!   handling and a room core.
 //! - [`config`], [`metrics`], [`rate_limit`], [`snapshot_codec`]: budgets, counters, the
 //!   inbound token bucket, and the world-to-payload path.
 
@@ -25,11 +27,14 @@ pub mod rate_limit;
 pub mod room;
 pub mod room_runner;
 pub mod rooms;
+pub mod session_fuzz;
 pub mod sim;
 pub mod snapshot_codec;
 
 #[cfg(test)]
 mod room_tests;
+#[cfg(test)]
+mod session_tests;
 
 pub use config::ServerConfig;
 pub use http::run;

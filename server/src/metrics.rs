@@ -66,6 +66,12 @@ pub struct RoomMetrics {
     /// hello); a client that closes or aborts is not counted.
     pub clients_closed_bad_input: Counter,
     pub joins_refused: Counter,
+    /// Pilots whose connection dropped and whose kite the room holds for a resume.
+    pub sessions_held: Gauge,
+    /// Held sessions taken up again with their resume token.
+    pub sessions_resumed: Counter,
+    /// Held sessions whose grace period ran out (the kite left).
+    pub sessions_expired: Counter,
 }
 
 /// A histogram with the [`TICK_BUCKETS_S`] buckets.
@@ -239,7 +245,7 @@ type PerRoom = (
 );
 
 /// Name (counters without `_total`), help, type and value of the rooms' plain series.
-const PER_ROOM: [PerRoom; 14] = [
+const PER_ROOM: [PerRoom; 17] = [
     (
         "kitefest_ticks_late",
         "Ticks started more than a period late.",
@@ -321,6 +327,24 @@ const PER_ROOM: [PerRoom; 14] = [
     ("kitefest_ticks", "Ticks run.", MetricType::Counter, |m| {
         &m.ticks
     }),
+    (
+        "kitefest_sessions_held",
+        "Dropped pilots whose kite is held for a resume.",
+        MetricType::Gauge,
+        |m| &m.sessions_held,
+    ),
+    (
+        "kitefest_sessions_resumed",
+        "Held sessions resumed with their token.",
+        MetricType::Counter,
+        |m| &m.sessions_resumed,
+    ),
+    (
+        "kitefest_sessions_expired",
+        "Held sessions whose grace period ran out.",
+        MetricType::Counter,
+        |m| &m.sessions_expired,
+    ),
 ];
 
 /// The rolling quantile gauges (labelled `quantile` too): name, help, wall (0) or cpu (1).

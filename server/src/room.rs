@@ -10,6 +10,11 @@
 //!    distinct baseline (the tick a client last acknowledged, if still in the ring, else a
 //!    keyframe) and the same bytes are queued to every client on that baseline;
 //! 4. events (joined, left, kite added, removed, reset) go to every client.
+//!
+//! Sessions: a pilot whose connection ends without a goodbye ([`RoomCore::disconnect`]) is
+//! held for `limits.resume_grace`: its kite flies on its last input and the others see
+//! `pilot_status` `reconnecting`; a hello with the welcome's resume token within that time
+//! takes the session up again (same player, kite, line and name), after it the pilot leaves.
 
 use std::collections::VecDeque;
 use std::sync::Arc;
@@ -18,7 +23,7 @@ use bytes::Bytes;
 use glam::Vec3;
 use kitefest_protocol::codec::encode_server;
 use kitefest_protocol::msg::{
-    ErrorCode, Event, Input, KiteInfo, Role, RoomInfo, ServerMsg, Snapshot, Welcome,
+    ErrorCode, Event, Input, KiteInfo, PilotStatus, Role, RoomInfo, ServerMsg, Snapshot, Welcome,
 };
 use kitefest_protocol::quant::{QuantRanges, QuantState};
 use kitefest_protocol::{KiteId, PlayerId, Tick, PROTOCOL_VERSION};
@@ -79,10 +84,15 @@ pub struct RoomSetup {
 }
 
 pub struct JoinRequest<L> {
+    /// The connection's id: a new session's player id; every later command of this
+    /// connection names it (a resumed session keeps its first player id).
     pub player_id: PlayerId,
     pub name: String,
     pub role: Role,
     pub passcode: Option<String>,
+    /// The resume token of a held or live session to take up; unknown, spent or expired:
+    /// a new session, as without one.
+    pub resume_token: Option<String>,
     pub link: L,
 }
 
@@ -95,6 +105,12 @@ pub struct Refusal {
 
 struct Client<L> {
     id: PlayerId,
+    /// The connection attached now (`id` until the session is resumed).
+    conn: PlayerId,
+    /// Pilots only: what a hello must carry to take this session up (a new one per welcome).
+    token: Option<String>,
+    /// Set while the session is held after its connection dropped: the tick at which it ends.
+    held_until: Option<Tick>,
     name: String,
     /// `None` for spectators.
     kite: Option<KiteId>,
@@ -235,6 +251,13 @@ impl<L: ClientLink> RoomCore<L> {
                 );
             }
         }
+        if let Some(i) = req
+            .resume_token
+            .as_deref()
+            .and_then(|t| self.session_with_token(t))
+        {
+            return Ok(self.resume(i, req));
+        }
         if self.clients.len() >= self.setup.limits.max_clients_per_room {
             return refuse(
                 ErrorCode::RoomFull,
@@ -244,10 +267,10 @@ impl<L: ClientLink> RoomCore<L> {
                 ),
             );
         }
-        let name: String = match req.name.trim() {
+        let name = self.unique_name(match req.name.trim() {
             "" => format!("pilot {}", req.player_id),
-            n => n.chars().take(32).collect(),
-        };
+            n => n.to_string(),
+        });
         let kite = match req.role {
             Role::Spectator => None,
             Role::Pilot => {
@@ -291,9 +314,13 @@ impl<L: ClientLink> RoomCore<L> {
             player_id: req.player_id,
             name: name.clone(),
         });
+        let token = kite.and_then(|_| new_token());
         self.clients.push(Client {
             id: req.player_id,
-            name,
+            conn: req.player_id,
+            token: token.clone(),
+            held_until: None,
+            name: name.clone(),
             kite,
             link: req.link,
             acked: None,
@@ -312,18 +339,153 @@ impl<L: ClientLink> RoomCore<L> {
             self.balance_server_kites();
         }
         self.update_gauges();
-        Ok(Welcome {
+        Ok(self.welcome(req.player_id, kite, token, name))
+    }
+
+    fn welcome(
+        &self,
+        player: PlayerId,
+        kite: Option<KiteId>,
+        token: Option<String>,
+        name: String,
+    ) -> Welcome {
+        Welcome {
             version: PROTOCOL_VERSION,
-            player_id: req.player_id,
+            player_id: player,
             kite_id: kite,
             tick_hz: self.setup.tick_hz,
             snapshot_hz: self.setup.snapshot_hz,
             room: self.room_info(),
-        })
+            resume_token: token,
+            resume_grace_s: self.setup.limits.resume_grace.as_secs_f32(),
+            name,
+        }
     }
 
-    /// A client left (or its connection ended). Idempotent.
-    pub fn leave(&mut self, player: PlayerId) {
+    /// The session whose token is `token`, compared in constant time with every token.
+    fn session_with_token(&self, token: &str) -> Option<usize> {
+        let mut found = None;
+        for (i, c) in self.clients.iter().enumerate() {
+            if let Some(t) = &c.token {
+                if constant_time_eq(t.as_bytes(), token.as_bytes()) {
+                    found = Some(i);
+                }
+            }
+        }
+        found
+    }
+
+    /// Attaches `req`'s connection to the session at `i`: held, or still attached to a
+    /// connection the client has given up on (a half-open socket), which is closed.
+    fn resume(&mut self, i: usize, req: JoinRequest<L>) -> Welcome {
+        let token = new_token();
+        let c = &mut self.clients[i];
+        let was_held = c.held_until.take().is_some();
+        if !was_held {
+            c.link.kick(
+                ErrorCode::Protocol,
+                "the session was resumed by another connection".into(),
+            );
+        }
+        c.link = req.link;
+        c.conn = req.player_id;
+        c.token = token.clone();
+        // The new connection has no baseline: it starts from a keyframe.
+        c.acked = None;
+        c.dropped_in_row = 0;
+        let (id, kite, name) = (c.id, c.kite, c.name.clone());
+        if was_held {
+            if let Some(kite_id) = kite {
+                self.events.push(Event::PilotStatus {
+                    kite_id,
+                    status: PilotStatus::Flying,
+                });
+            }
+        }
+        self.metrics.sessions_resumed.inc();
+        self.update_gauges();
+        self.welcome(id, kite, token, name)
+    }
+
+    /// `wanted` cut to 32 characters, or when a client of the room has that name already,
+    /// `wanted 2`, `wanted 3`, ... (cut so that the whole stays within 32 characters).
+    fn unique_name(&self, wanted: String) -> String {
+        let taken = |n: &str| self.clients.iter().any(|c| c.name.eq_ignore_ascii_case(n));
+        let base: String = wanted.chars().take(32).collect();
+        if !taken(&base) {
+            return base;
+        }
+        (2..)
+            .map(|k| {
+                let suffix = format!(" {k}");
+                let keep = 32 - suffix.chars().count();
+                let stem: String = base.chars().take(keep).collect();
+                format!("{}{suffix}", stem.trim_end())
+            })
+            .find(|n| !taken(n))
+            .expect("some suffix is free")
+    }
+
+    /// The connection `conn` ended without a goodbye: a pilot's session is held for the
+    /// resume grace (its kite flies on its last input), anyone else leaves. Idempotent.
+    pub fn disconnect(&mut self, conn: PlayerId) {
+        let Some(i) = self.clients.iter().position(|c| c.conn == conn) else {
+            return;
+        };
+        self.hold(i);
+    }
+
+    /// Holds the session at `i`, or removes the client when it cannot be resumed.
+    fn hold(&mut self, i: usize) {
+        let grace_ticks = (self.setup.limits.resume_grace.as_secs_f32() * self.setup.tick_hz)
+            .ceil() as Tick;
+        let c = &mut self.clients[i];
+        if c.held_until.is_some() {
+            return;
+        }
+        match c.kite {
+            Some(kite_id) if c.token.is_some() && grace_ticks > 0 => {
+                c.held_until = Some(self.tick + grace_ticks);
+                c.acked = None;
+                self.events.push(Event::PilotStatus {
+                    kite_id,
+                    status: PilotStatus::Reconnecting,
+                });
+                self.update_gauges();
+            }
+            _ => {
+                let id = c.id;
+                self.remove(id);
+            }
+        }
+    }
+
+    /// Removes the sessions whose grace ran out.
+    fn expire_held(&mut self) {
+        let now = self.tick;
+        let expired: Vec<PlayerId> = self
+            .clients
+            .iter()
+            .filter(|c| c.held_until.is_some_and(|t| t <= now))
+            .map(|c| c.id)
+            .collect();
+        for id in expired {
+            self.metrics.sessions_expired.inc();
+            self.remove(id);
+        }
+    }
+
+    /// The client of connection `conn` left with a goodbye: it goes at once, its kite too.
+    /// Idempotent; a connection whose session was resumed elsewhere no longer names it.
+    pub fn leave(&mut self, conn: PlayerId) {
+        if let Some(c) = self.clients.iter().find(|c| c.conn == conn) {
+            let id = c.id;
+            self.remove(id);
+        }
+    }
+
+    /// Forgets the session of player `player` and its kite.
+    fn remove(&mut self, player: PlayerId) {
         let Some(i) = self.clients.iter().position(|c| c.id == player) else {
             return;
         };
@@ -345,7 +507,7 @@ impl<L: ClientLink> RoomCore<L> {
         let Some(c) = self
             .clients
             .iter_mut()
-            .find(|c| c.id == player && c.kite.is_some())
+            .find(|c| c.conn == player && c.kite.is_some() && c.held_until.is_none())
         else {
             return;
         };
@@ -362,7 +524,11 @@ impl<L: ClientLink> RoomCore<L> {
     /// The client decoded the snapshot of `tick`; later acks only (TCP keeps order).
     pub fn ack(&mut self, player: PlayerId, tick: Tick) {
         let now = self.tick;
-        if let Some(c) = self.clients.iter_mut().find(|c| c.id == player) {
+        if let Some(c) = self
+            .clients
+            .iter_mut()
+            .find(|c| c.conn == player && c.held_until.is_none())
+        {
             if tick <= now && c.acked.is_none_or(|a| tick > a) {
                 c.acked = Some(tick);
             }
@@ -372,6 +538,7 @@ impl<L: ClientLink> RoomCore<L> {
     /// One fixed tick: inputs, world step, snapshot when due, events. Returns true when a
     /// snapshot went out.
     pub fn tick(&mut self) -> bool {
+        self.expire_held();
         let inputs = self.gather_inputs();
         let mut tug_inputs = inputs.clone();
         for (id, input) in &mut tug_inputs {
@@ -447,7 +614,7 @@ impl<L: ClientLink> RoomCore<L> {
         let mut cache = SnapshotCache::default();
         let mut gone = Vec::new();
         let mut queued_frames = 0usize;
-        for c in &mut self.clients {
+        for c in self.clients.iter_mut().filter(|c| c.held_until.is_none()) {
             let baseline = c
                 .acked
                 .and_then(|a| self.history.iter().find(|(t, _)| *t == a && a < self.tick));
@@ -465,7 +632,14 @@ impl<L: ClientLink> RoomCore<L> {
         }
         self.metrics.queued_frames.set(queued_frames as i64);
         for id in gone {
-            self.leave(id);
+            self.drop_player(id);
+        }
+    }
+
+    /// The room gave up on player `id`'s connection (closed, or kicked as too slow).
+    fn drop_player(&mut self, id: PlayerId) {
+        if let Some(i) = self.clients.iter().position(|c| c.id == id) {
+            self.hold(i);
         }
     }
 
@@ -479,7 +653,7 @@ impl<L: ClientLink> RoomCore<L> {
         };
         let frame = Bytes::from(encode_server(&msg));
         let mut gone = Vec::new();
-        for c in &mut self.clients {
+        for c in self.clients.iter_mut().filter(|c| c.held_until.is_none()) {
             match c.link.try_send(frame.clone()) {
                 Ok(()) => {}
                 Err(LinkError::Full) => {
@@ -494,7 +668,7 @@ impl<L: ClientLink> RoomCore<L> {
             }
         }
         for id in gone {
-            self.leave(id);
+            self.drop_player(id);
         }
     }
 
@@ -572,11 +746,26 @@ impl<L: ClientLink> RoomCore<L> {
     }
 
     fn update_gauges(&self) {
-        self.metrics.clients.set(self.clients.len() as i64);
+        let held = self.clients.iter().filter(|c| c.held_until.is_some()).count();
+        self.metrics.sessions_held.set(held as i64);
+        self.metrics.clients.set((self.clients.len() - held) as i64);
         self.metrics
             .pilots
             .set(self.clients.iter().filter(|c| c.kite.is_some()).count() as i64);
         self.metrics.kites.set(self.world.kite_ids().len() as i64);
+    }
+}
+
+/// A resume token: 128 bits from the operating system's generator as 32 hex digits; `None`
+/// (no resume for this session) if the generator fails.
+fn new_token() -> Option<String> {
+    let mut bytes = [0u8; 16];
+    match getrandom::fill(&mut bytes) {
+        Ok(()) => Some(bytes.iter().map(|b| format!("{b:02x}")).collect()),
+        Err(e) => {
+            tracing::warn!("no resume token: {e}");
+            None
+        }
     }
 }
 

@@ -70,7 +70,12 @@ pub enum RoomCmd {
         player: PlayerId,
         tick: Tick,
     },
+    /// The client said goodbye (a close frame with code 1000 or none): it leaves at once.
     Leave {
+        player: PlayerId,
+    },
+    /// The connection ended otherwise: a pilot's session is held for a resume.
+    Disconnect {
         player: PlayerId,
     },
 }
@@ -245,12 +250,13 @@ fn drain_commands(room: &mut RoomCore<ChannelLink>, rx: &mut mpsc::Receiver<Room
                 let ok = joined.is_ok();
                 // The connection may have gone while waiting; then forget the client again.
                 if reply.send(joined).is_err() && ok {
-                    room.leave(player);
+                    room.disconnect(player);
                 }
             }
             RoomCmd::Input { player, input } => room.input(player, input),
             RoomCmd::Ack { player, tick } => room.ack(player, tick),
             RoomCmd::Leave { player } => room.leave(player),
+            RoomCmd::Disconnect { player } => room.disconnect(player),
         }
     }
 }

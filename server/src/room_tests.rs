@@ -91,6 +91,7 @@ fn join(room: &mut RoomCore<FakeLink>, id: u32, role: Role, link: &FakeLink) -> 
         name: format!("p{id}"),
         role,
         passcode: None,
+        resume_token: None,
         link: link.clone(),
     };
     room.join(req).expect("joined").kite_id
@@ -342,6 +343,7 @@ fn a_wrong_or_missing_passcode_is_refused() {
             name: "x".into(),
             role: Role::Pilot,
             passcode: code.map(String::from),
+            resume_token: None,
             link,
         };
         r.join(req).map(|_| ()).map_err(|e| e.code)

@@ -77,6 +77,7 @@ async fn run_bots(a: &BotsArgs, pilots: usize) -> anyhow::Result<stats::Summary>
             name: format!("{}{i}", if pilot { "bot" } else { "watcher" }),
             role: if pilot { Role::Pilot } else { Role::Spectator },
             passcode: a.passcode.clone(),
+            resume_token: None,
         };
         let delay = JOIN_SPREAD.mul_f64(i as f64 / a.count as f64);
         let (joined, window) = (joined_tx.clone(), window_rx.clone());

@@ -138,6 +138,7 @@ pub fn hello(room: &str, role: Role, passcode: Option<&str>) -> ClientMsg {
         room: room.into(),
         passcode: passcode.map(String::from),
         role,
+        resume_token: None,
     }
 }
 
