@@ -135,12 +135,11 @@ impl Client {
         self.decoder.welcome()
     }
 
-    /// After this client's connection dropped: joins again with its resume token, retrying
-    /// every half second while the room's grace period lasts. The new client flies the same
-    /// kite when [`Client::welcome`]'s `kite_id` is the old one (the room gives a new kite
+    /// After the connection welcomed with `w` dropped: joins again with its resume token,
+    /// retrying every half second while the room's grace period lasts. The new client flies
+    /// the same kite when its welcome's `kite_id` is the old one (the room gives a new kite
     /// when the grace has run out).
-    pub async fn resume(&self, p: &JoinParams) -> anyhow::Result<Client> {
-        let w = self.welcome();
+    pub async fn resume(w: &Welcome, p: &JoinParams) -> anyhow::Result<Client> {
         let Some(token) = w.resume_token.clone() else {
             bail!("this session has no resume token");
         };

@@ -240,7 +240,8 @@ async fn fly(mut client: Client, params: &JoinParams) -> anyhow::Result<()> {
                     view.last_error = Some(format!("connection lost ({end:?}), resuming"));
                     draw(&client, &view)?;
                     let kite = client.welcome().kite_id;
-                    client = client.resume(params).await?;
+                    let welcome = client.welcome().clone();
+                    client = Client::resume(&welcome, params).await?;
                     view.last_event = Some(if client.welcome().kite_id == kite {
                         "resumed: same kite".into()
                     } else {

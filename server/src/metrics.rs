@@ -225,7 +225,28 @@ pub fn registry(server: &ServerMetrics, rooms: Arc<Rooms>) -> Registry {
 pub fn render(registry: &Registry) -> String {
     let mut out = String::new();
     prometheus_text::encode(&mut out, registry).expect("writing to a String does not fail");
+    if let Some(rss) = resident_bytes() {
+        let eof = out.strip_suffix("# EOF\n").map(str::len);
+        let line = format!(
+            "# HELP process_resident_memory_bytes Resident set size of the server process.\n\
+             # TYPE process_resident_memory_bytes gauge\n\
+             process_resident_memory_bytes {rss}\n"
+        );
+        match eof {
+            Some(at) => out.insert_str(at, &line),
+            None => out.push_str(&line),
+        }
+    }
     out
+}
+
+/// The process's resident set size, bytes (Linux: `/proc/self/statm`).
+fn resident_bytes() -> Option<u64> {
+    let statm = std::fs::read_to_string("/proc/self/statm").ok()?;
+    let pages: u64 = statm.split_whitespace().nth(1)?.parse().ok()?;
+    // SAFETY: sysconf only reads a system constant.
+    let page = unsafe { libc::sysconf(libc::_SC_PAGESIZE) };
+    (page > 0).then(|| pages * page as u64)
 }
 
 /// The rooms' metrics, one series per open room.

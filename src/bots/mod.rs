@@ -5,6 +5,7 @@
 
 mod bot;
 mod server_metrics;
+mod soak;
 mod stats;
 mod target;
 
@@ -37,6 +38,10 @@ pub struct BotsArgs {
     /// Print the summary as JSON instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// Instead of a measurement window: a soak of this many minutes with churn (clients join,
+    /// leave, abort and resume), with the server's memory, tick p99 and drops per minute.
+    #[arg(long, value_name = "MINUTES")]
+    pub soak: Option<f64>,
 }
 
 /// Clients joining at once are spread over this long, so a large run does not arrive as one
@@ -56,6 +61,19 @@ pub fn run(a: BotsArgs) -> anyhow::Result<()> {
         bail!("--pilots {pilots} exceeds --count {}", a.count);
     }
     let runtime = tokio::runtime::Runtime::new().context("starting the async runtime")?;
+    if let Some(minutes) = a.soak {
+        if !(minutes > 0.0 && minutes.is_finite()) {
+            bail!("--soak must be a positive number of minutes");
+        }
+        return runtime.block_on(soak::run(
+            &a.url,
+            &a.room,
+            a.passcode.clone(),
+            a.count,
+            pilots,
+            minutes,
+        ));
+    }
     let summary = runtime.block_on(run_bots(&a, pilots))?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);

@@ -19,6 +19,22 @@ pub struct ServerFigures {
 
 /// `GET /metrics` on the WebSocket URL's host; `None` when the server does not answer.
 pub async fn scrape(ws_url: &str, room: &str) -> Option<ServerFigures> {
+    Some(parse(&fetch_text(ws_url).await?, room))
+}
+
+/// The value of the series `name{labels}` in Prometheus text (`labels` as written between
+/// the braces, empty for none).
+pub fn value(text: &str, name: &str, labels: &str) -> Option<f64> {
+    let key = match labels {
+        "" => format!("{name} "),
+        l => format!("{name}{{{l}}} "),
+    };
+    text.lines()
+        .find_map(|l| l.strip_prefix(key.as_str())?.trim().parse().ok())
+}
+
+/// The text of `GET /metrics` on the WebSocket URL's host.
+pub async fn fetch_text(ws_url: &str) -> Option<String> {
     let uri: Uri = ws_url.parse().ok()?;
     let authority = uri.authority()?.as_str().to_string();
     let fetch = async {
@@ -30,10 +46,9 @@ pub async fn scrape(ws_url: &str, room: &str) -> Option<ServerFigures> {
         s.read_to_end(&mut body).await.ok()?;
         String::from_utf8(body).ok()
     };
-    let text = tokio::time::timeout(Duration::from_secs(3), fetch)
+    tokio::time::timeout(Duration::from_secs(3), fetch)
         .await
-        .ok()??;
-    Some(parse(&text, room))
+        .ok()?
 }
 
 fn parse(text: &str, room: &str) -> ServerFigures {
