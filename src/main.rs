@@ -7,6 +7,7 @@ mod bench;
 mod bots;
 mod client;
 mod fly;
+mod fuzz_cmd;
 mod serve;
 mod sim_cmd;
 
@@ -29,6 +30,8 @@ enum Command {
     Fly(fly::FlyArgs),
     /// Run load-test pilots and spectators against a server on this machine.
     Bots(bots::BotsArgs),
+    /// Fuzz whole sessions through the connection's message handling and a room.
+    Fuzz(fuzz_cmd::FuzzArgs),
     /// Run a scene headless and print a summary.
     Sim(sim_cmd::SimArgs),
     /// Speed, accuracy and stability experiments.
@@ -46,6 +49,7 @@ fn main() -> std::process::ExitCode {
         Command::Serve(a) => serve::run(a),
         Command::Fly(a) => fly::run(a),
         Command::Bots(a) => bots::run(a),
+        Command::Fuzz(a) => fuzz_cmd::run(a),
         Command::Sim(a) => sim_cmd::run(a),
         Command::Bench(a) => bench::run(a),
         Command::Chart(a) => bench::chart::run(a),

@@ -62,6 +62,24 @@ fn python_client_joins_decodes_keyframes_and_deltas_and_reels_in() {
     );
 }
 
+/// The Python client drops its TCP connection and resumes with its token, as the document
+/// says: the same kite, player and name; the watcher sees `reconnecting` then `flying`.
+#[test]
+fn python_client_resumes_a_dropped_session() {
+    let server = spawned_server::start();
+    let url = server.ws_url.clone();
+    let v = last_json_line(&python(&[&url, "--resume"]));
+    assert_eq!(v["resumed"], true, "{v}");
+    assert_eq!(v["name"], "py");
+    let (before, after) = (
+        v["line_before_m"].as_f64().unwrap(),
+        v["line_after_m"].as_f64().unwrap(),
+    );
+    // The line held (no input reels it) while the pilot was away: no new kite at launch length.
+    assert!((after - before).abs() < 0.1, "line {before} m -> {after} m");
+    assert!(v["flying_tick"].as_u64() >= v["reconnecting_tick"].as_u64());
+}
+
 /// Payloads of the Rust coder, through kites joining and leaving, tails, particles and sensors,
 /// decode in Python to exactly the same words and, in metres, to the Rust dequantization.
 #[test]

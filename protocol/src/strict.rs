@@ -298,13 +298,13 @@ mod tests {
         let hello = decode_client(&mp(json!({"type": "hello", "version": 1, "name": "a",
             "room": "festival", "role": "pilot", "resume_token": "00ff"})))
         .expect("decodes");
-        assert!(
-            matches!(hello, ClientMsg::Hello { resume_token: Some(t), .. } if t == "00ff")
-        );
+        assert!(matches!(hello, ClientMsg::Hello { resume_token: Some(t), .. } if t == "00ff"));
         // A token that is not a string is refused.
-        assert!(decode_client(&mp(json!({"type": "hello", "version": 1, "name": "a",
+        assert!(
+            decode_client(&mp(json!({"type": "hello", "version": 1, "name": "a",
             "room": "festival", "role": "pilot", "resume_token": 7})))
-        .is_err());
+            .is_err()
+        );
         let hello = decode_client(&mp(json!({"type": "hello", "version": 1, "name": "a",
             "room": "festival", "role": "spectator"})))
         .expect("decodes");

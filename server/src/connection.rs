@@ -192,10 +192,9 @@ pub fn decode_frame(bytes: &[u8]) -> Result<ClientMsg, (ErrorCode, String)> {
             ErrorCode::TooLarge,
             format!("message of {n} bytes exceeds the limit of {max} bytes"),
         ),
-        DecodeError::Malformed(why) => (
-            ErrorCode::Malformed,
-            format!("not a client message: {why}"),
-        ),
+        DecodeError::Malformed(why) => {
+            (ErrorCode::Malformed, format!("not a client message: {why}"))
+        }
     })
 }
 

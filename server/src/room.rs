@@ -437,8 +437,8 @@ impl<L: ClientLink> RoomCore<L> {
 
     /// Holds the session at `i`, or removes the client when it cannot be resumed.
     fn hold(&mut self, i: usize) {
-        let grace_ticks = (self.setup.limits.resume_grace.as_secs_f32() * self.setup.tick_hz)
-            .ceil() as Tick;
+        let grace_ticks =
+            (self.setup.limits.resume_grace.as_secs_f32() * self.setup.tick_hz).ceil() as Tick;
         let c = &mut self.clients[i];
         if c.held_until.is_some() {
             return;
@@ -746,7 +746,11 @@ impl<L: ClientLink> RoomCore<L> {
     }
 
     fn update_gauges(&self) {
-        let held = self.clients.iter().filter(|c| c.held_until.is_some()).count();
+        let held = self
+            .clients
+            .iter()
+            .filter(|c| c.held_until.is_some())
+            .count();
         self.metrics.sessions_held.set(held as i64);
         self.metrics.clients.set((self.clients.len() - held) as i64);
         self.metrics

@@ -551,7 +551,10 @@ mod tests {
             // The run reached the paths it is for.
             let codes: Vec<ErrorCode> = report.refusals.iter().map(|(c, _)| *c).collect();
             for code in [ErrorCode::Malformed, ErrorCode::Protocol] {
-                assert!(codes.contains(&code), "seed {seed}: no {code:?} in {report}");
+                assert!(
+                    codes.contains(&code),
+                    "seed {seed}: no {code:?} in {report}"
+                );
             }
             assert!(report.snapshots_decoded > 100, "seed {seed}: {report}");
             assert_eq!(report.rooms, 6);

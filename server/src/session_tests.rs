@@ -114,8 +114,18 @@ fn a_dropped_pilot_is_held_on_its_last_input_and_resumed_by_its_token() {
     assert_eq!((m.sessions_held.get(), m.clients.get()), (1, 1));
     // Resumed on a new connection: same player, kite, name; a fresh token.
     let again = MemLink::new(1000);
-    let w2 = join(&mut r, 3, "someone else", Role::Pilot, Some(token.clone()), &again);
-    assert_eq!((w2.player_id, w2.kite_id, w2.name.as_str()), (1, Some(kite), "ada"));
+    let w2 = join(
+        &mut r,
+        3,
+        "someone else",
+        Role::Pilot,
+        Some(token.clone()),
+        &again,
+    );
+    assert_eq!(
+        (w2.player_id, w2.kite_id, w2.name.as_str()),
+        (1, Some(kite), "ada")
+    );
     assert_ne!(w2.resume_token.as_deref(), Some(token.as_str()));
     r.tick();
     assert!(events(&other).iter().any(|e| *e
@@ -124,7 +134,11 @@ fn a_dropped_pilot_is_held_on_its_last_input_and_resumed_by_its_token() {
             status: PilotStatus::Flying
         }));
     assert_eq!(
-        (m.sessions_held.get(), m.clients.get(), m.sessions_resumed.get()),
+        (
+            m.sessions_held.get(),
+            m.clients.get(),
+            m.sessions_resumed.get()
+        ),
         (0, 2, 1)
     );
     // The new connection steers; the old one's stale goodbye does nothing.
@@ -139,7 +153,11 @@ fn a_dropped_pilot_is_held_on_its_last_input_and_resumed_by_its_token() {
     r.tick();
     let after = line_length(&r, kite).expect("still flying");
     r.tick();
-    assert_eq!(line_length(&r, kite), Some(after), "reel stopped by the new input");
+    assert_eq!(
+        line_length(&r, kite),
+        Some(after),
+        "reel stopped by the new input"
+    );
     // The spent token opens a new session with a new kite.
     let late = MemLink::new(1000);
     let w3 = join(&mut r, 4, "ada", Role::Pilot, Some(token), &late);
@@ -165,14 +183,27 @@ fn after_the_grace_the_held_kite_leaves_and_a_server_kite_takes_its_place() {
         }
     }
     let gone_at = gone_at.expect("the held kite left");
-    assert_eq!(gone_at - dropped_at, GRACE_TICKS + 1, "removed at the grace's end");
+    assert_eq!(
+        gone_at - dropped_at,
+        GRACE_TICKS + 1,
+        "removed at the grace's end"
+    );
     assert_eq!(r.world().kite_ids().len(), 2, "two server kites now");
     assert_eq!((m.sessions_expired.get(), m.sessions_held.get()), (1, 0));
     let ev = events(&other);
-    assert!(ev.iter().any(|e| matches!(e, Event::KiteRemoved { kite_id } if *kite_id == kite)));
+    assert!(ev
+        .iter()
+        .any(|e| matches!(e, Event::KiteRemoved { kite_id } if *kite_id == kite)));
     assert!(ev.iter().any(|e| matches!(e, Event::Left { player_id: 1 })));
     // The expired token opens a new session.
-    let w2 = join(&mut r, 5, "ada", Role::Pilot, w.resume_token.clone(), &MemLink::new(100));
+    let w2 = join(
+        &mut r,
+        5,
+        "ada",
+        Role::Pilot,
+        w.resume_token.clone(),
+        &MemLink::new(100),
+    );
     assert_ne!((w2.player_id, w2.kite_id), (1, Some(kite)));
     assert_eq!(w2.name, "ada");
 }
@@ -182,7 +213,10 @@ fn a_goodbye_and_a_spectator_are_not_held() {
     let (mut r, m) = room(0);
     let w = join(&mut r, 1, "ada", Role::Pilot, None, &MemLink::new(100));
     let s = join(&mut r, 2, "eve", Role::Spectator, None, &MemLink::new(100));
-    assert!(s.resume_token.is_none(), "spectators have nothing to resume");
+    assert!(
+        s.resume_token.is_none(),
+        "spectators have nothing to resume"
+    );
     r.leave(1);
     r.disconnect(2);
     assert_eq!(r.client_count(), 0);
@@ -196,9 +230,19 @@ fn a_live_session_resumed_elsewhere_closes_its_old_connection() {
     let (mut r, _) = room(0);
     let old = MemLink::new(100);
     let w = join(&mut r, 1, "ada", Role::Pilot, None, &old);
-    let w2 = join(&mut r, 2, "ada", Role::Pilot, w.resume_token.clone(), &MemLink::new(100));
+    let w2 = join(
+        &mut r,
+        2,
+        "ada",
+        Role::Pilot,
+        w.resume_token.clone(),
+        &MemLink::new(100),
+    );
     assert_eq!((w2.player_id, w2.kite_id), (w.player_id, w.kite_id));
-    assert!(old.kicked().is_some(), "the half-open connection is told to go");
+    assert!(
+        old.kicked().is_some(),
+        "the half-open connection is told to go"
+    );
     assert_eq!(r.client_count(), 1);
     // The old connection's end no longer names the session.
     r.disconnect(1);
@@ -215,7 +259,10 @@ fn names_are_unique_in_a_room() {
         .enumerate()
         .map(|(i, n)| join(&mut r, i as u32 + 1, n, Role::Spectator, None, &l).name)
         .collect();
-    assert_eq!(names, ["ada", "ada 2", "ADA 3", "ada 4", "pilot 5", "pilot 6"]);
+    assert_eq!(
+        names,
+        ["ada", "ada 2", "ADA 3", "ada 4", "pilot 5", "pilot 6"]
+    );
     let long = "k".repeat(40);
     let a = join(&mut r, 10, &long, Role::Pilot, None, &l).name;
     let b = join(&mut r, 11, &long, Role::Pilot, None, &l).name;

@@ -30,11 +30,22 @@ struct Counts {
     errors: AtomicU64,
     /// The first errors, for the report.
     first_errors: Mutex<Vec<String>>,
+    /// Errors by kind.
+    kinds: Mutex<std::collections::BTreeMap<String, u64>>,
 }
 
 impl Counts {
     fn error(&self, what: String) {
         self.errors.fetch_add(1, Ordering::Relaxed);
+        // The kind: the words after the slot number up to the first colon or digit.
+        let kind: String = what
+            .split_once(": ")
+            .map_or(what.as_str(), |(_, k)| k)
+            .chars()
+            .take_while(|c| !c.is_ascii_digit() && *c != '(')
+            .take(48)
+            .collect();
+        *self.kinds.lock().expect("kinds").entry(kind).or_default() += 1;
         let mut first = self.first_errors.lock().expect("errors");
         if first.len() < 10 {
             first.push(what);
@@ -90,9 +101,11 @@ async fn slot(i: usize, params: JoinParams, until: Instant, counts: Arc<Counts>)
         let Some(c) = live(i, c, pilot, Instant::now() + life, until, &counts).await else {
             continue;
         };
+        // Pilots mostly resume after an abort (a held session that is never resumed keeps its
+        // kite, and a pilot's place, for the whole grace period).
         let end = match rng.unit() {
             x if x < 0.4 => End::Goodbye,
-            x if x < 0.7 || !pilot => End::Abort,
+            x if x < 0.55 || !pilot => End::Abort,
             _ => End::AbortAndResume,
         };
         match end {
@@ -323,7 +336,11 @@ pub async fn run(
     let alive = end.is_some_and(|e| e.ticks > last.ticks - 1.0);
     println!(
         "the server {} (ticks {:.0}); {missed_scrapes} scrapes unanswered",
-        if alive { "still ticks" } else { "did not answer or stopped ticking" },
+        if alive {
+            "still ticks"
+        } else {
+            "did not answer or stopped ticking"
+        },
         end.map_or(0.0, |e| e.ticks)
     );
     println!(
@@ -335,6 +352,10 @@ pub async fn run(
         counts.resumes.load(Ordering::Relaxed),
         counts.errors.load(Ordering::Relaxed),
     );
+    for (kind, n) in counts.kinds.lock().expect("kinds").iter() {
+        println!("  {n:>6} {kind}");
+    }
+    println!("first errors:");
     for e in counts.first_errors.lock().expect("errors").iter() {
         println!("  {e}");
     }

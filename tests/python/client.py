@@ -7,6 +7,7 @@ with the standard library.
     python3 tests/python/client.py ws://127.0.0.1:8080/ws [--room festival] [--seconds 4]
     python3 tests/python/client.py --self-test      # decode the examples of docs/protocol.md
     python3 tests/python/client.py --vectors FILE   # decode payloads of the Rust coder
+    python3 tests/python/client.py URL --resume     # drop the connection, resume the session
 
 It joins as a pilot, decodes keyframes and deltas, acknowledges every snapshot, reels its line
 in, checks what it decodes, prints one JSON line of findings and exits 0 when every check held.
@@ -414,6 +415,73 @@ def run(url, room, seconds):
     )
 
 
+def resume(url, room):
+    """Joins as a pilot and as a watcher, aborts the pilot's TCP connection (a reset, no close
+    frame), resumes with the welcome's resume_token (docs/protocol.md, section 2.1) and checks
+    that the kite, the player, the name and the line come back and that the watcher saw the
+    pilot_status events."""
+    def hello(ws, name, role, token=None):
+        m = {"type": "hello", "version": 1, "name": name, "room": room, "passcode": None, "role": role}
+        if token is not None:
+            m["resume_token"] = token
+        ws.send_binary(msgpack.packb(m, use_bin_type=True))
+        w = msgpack.unpackb(ws.recv(), raw=False)
+        check(w.get("type") == "welcome", f"expected a welcome, got {w}")
+        return w
+
+    def my_line(ws, rg, kite, states):
+        # Reads until a snapshot holding `kite`; acks it; returns its line length.
+        while True:
+            data = ws.recv()
+            check(data is not None, f"server closed: {ws.close_reason}")
+            m = msgpack.unpackb(data, raw=False)
+            if m["type"] != "snapshot":
+                continue
+            base = None if m["keyframe"] else states.get(m["baseline"])
+            if not m["keyframe"] and base is None:
+                continue
+            st = decode_payload(m["payload"], base)
+            states[m["tick"]] = st
+            ws.send_binary(msgpack.packb({"type": "ack", "tick": m["tick"]}))
+            if kite in st["kites"]:
+                return decode_kite(*st["kites"][kite], rg)["line_length_m"]
+
+    def wait_status(ws, kite, status):
+        while True:
+            data = ws.recv()
+            check(data is not None, f"watcher closed: {ws.close_reason}")
+            m = msgpack.unpackb(data, raw=False)
+            if m["type"] == "events":
+                for e in m["events"]:
+                    if e["kind"] == "pilot_status" and e["kite_id"] == kite and e["status"] == status:
+                        return m["tick"]
+
+    watcher = WebSocket(url)
+    hello(watcher, "watcher", "spectator")
+    pilot = WebSocket(url)
+    w = hello(pilot, "py", "pilot")
+    kite, token, rg = w["kite_id"], w["resume_token"], w["room"]["ranges"]
+    check(isinstance(token, str) and len(token) == 32 and all(c in "0123456789abcdef" for c in token), f"token {token!r}")
+    check(w["resume_grace_s"] > 0, "a grace period")
+    before = my_line(pilot, rg, kite, {})
+    # Abort: a zero linger turns the close into a TCP reset.
+    pilot.sock.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
+    pilot.sock.close()
+    dropped = wait_status(watcher, kite, "reconnecting")
+    again = WebSocket(url)
+    w2 = hello(again, "another name", "pilot", token)
+    check(w2["kite_id"] == kite, f"resumed kite {w2['kite_id']}, had {kite}")
+    check(w2["player_id"] == w["player_id"], "the same player")
+    check(w2["name"] == w["name"], f"the same name: {w2['name']!r}")
+    check(w2["resume_token"] not in (None, token), "a fresh token")
+    after = my_line(again, rg, kite, {})
+    back = wait_status(watcher, kite, "flying")
+    again.close()
+    watcher.close()
+    print(json.dumps({"resumed": True, "kite_id": kite, "name": w2["name"], "line_before_m": before,
+                      "line_after_m": after, "reconnecting_tick": dropped, "flying_tick": back}))
+
+
 def main():
     args = sys.argv[1:]
     if args == ["--self-test"]:
@@ -430,6 +498,9 @@ def main():
         room = args[args.index("--room") + 1]
     if "--seconds" in args:
         seconds = float(args[args.index("--seconds") + 1])
+    if "--resume" in args:
+        resume(url, room)
+        return
     run(url, room, seconds)
 
 
