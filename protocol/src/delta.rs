@@ -17,17 +17,33 @@
 //! Kites are listed in ascending id order; a kite of the baseline that is not listed is gone.
 //! A kite absent from the baseline, or whose tails or word count changed, is sent full.
 //! Decoding a payload against the baseline it was coded against gives exactly the target.
+//!
+//! Payload version 2 (protocol version 2, interest-managed snapshots) differs in three points:
+//!
+//! ```text
+//! kite     = id_gap:varint kind:u8 body    id_gap: id minus the previous listed id (first: id)
+//!   kind 3 (removed):   nothing; the baseline's kite is gone
+//! ```
+//!
+//! and a kite of the baseline that is *not listed keeps its baseline state* (the server sends far
+//! kites less often); only a `removed` record drops it. A keyframe lists every kite full.
+//! A kite's words may also be the *coarse* form, the first [`crate::quant::word::LINE_INNER`]
+//! words (no inner line points, no tails: far kites), see [`crate::quant`].
 
 use crate::quant::{QuantKite, QuantState};
 use crate::varint::{put_ivarint, put_uvarint, Reader};
 
-/// Version byte that opens every payload.
+/// Version byte that opens every payload of protocol version 1.
 pub const PAYLOAD_VERSION: u8 = 1;
+/// Version byte of protocol version 2's payloads: ids as gaps, absent kites kept, `removed`.
+pub const PAYLOAD_VERSION_2: u8 = 2;
 /// `flags` bit: the payload is coded against a baseline.
 pub const FLAG_DELTA: u8 = 1;
 pub const KIND_FULL: u8 = 0;
 pub const KIND_CHANGED: u8 = 1;
 pub const KIND_UNCHANGED: u8 = 2;
+/// Payload version 2 only: the baseline's kite is gone.
+pub const KIND_REMOVED: u8 = 3;
 
 /// Largest word count a kite may declare; far above any real kite (a kite with 8 tails has
 /// about 180 words), so a forged count is refused before it allocates.
@@ -39,7 +55,7 @@ pub enum DeltaError {
     Truncated(usize),
     #[error("bad varint at byte {0}")]
     BadVarint(usize),
-    #[error("payload version {0}, expected {PAYLOAD_VERSION}")]
+    #[error("payload version {0}, expected {PAYLOAD_VERSION} or {PAYLOAD_VERSION_2}")]
     Version(u8),
     #[error("unknown flags {0:#04x}")]
     Flags(u8),
@@ -59,39 +75,143 @@ pub enum DeltaError {
     Trailing(usize),
 }
 
-/// Encodes `target` against `baseline` (a keyframe when `None`).
+/// Encodes `target` against `baseline` (a keyframe when `None`) in payload version 1.
 pub fn encode(target: &QuantState, baseline: Option<&QuantState>) -> Vec<u8> {
-    let mut out = Vec::with_capacity(64 + 48 * target.kites.len());
-    out.push(PAYLOAD_VERSION);
-    out.push(if baseline.is_some() { FLAG_DELTA } else { 0 });
     let mut kites: Vec<&QuantKite> = target.kites.iter().collect();
     kites.sort_by_key(|k| k.id);
     kites.dedup_by_key(|k| k.id);
-    put_uvarint(&mut out, kites.len() as u64);
-    for k in kites {
-        put_uvarint(&mut out, k.id as u64);
-        match baseline.and_then(|b| b.kite(k.id)) {
+    let base: Option<Vec<&QuantKite>> = baseline.map(|b| b.kites.iter().collect());
+    encode_kites(
+        PAYLOAD_VERSION,
+        &kites,
+        base.as_deref(),
+        &target.wind_particles,
+        &target.sensor_forces,
+    )
+}
+
+/// [`encode`] of kite lists (ascending id order, no repeats) rather than whole states.
+pub fn encode_v1(
+    target: &[&QuantKite],
+    baseline: Option<&[&QuantKite]>,
+    wind_particles: &[[i32; 3]],
+    sensor_forces: &[([i32; 3], [i32; 3])],
+) -> Vec<u8> {
+    encode_kites(
+        PAYLOAD_VERSION,
+        target,
+        baseline,
+        wind_particles,
+        sensor_forces,
+    )
+}
+
+/// Encodes in payload version 2 (kites of `baseline` not listed are kept; pointer-equal or
+/// equal kites are not listed; kites of `baseline` missing from `target` are `removed`).
+/// Both kite lists in ascending id order, without repeats.
+pub fn encode_v2(
+    target: &[&QuantKite],
+    baseline: Option<&[&QuantKite]>,
+    wind_particles: &[[i32; 3]],
+    sensor_forces: &[([i32; 3], [i32; 3])],
+) -> Vec<u8> {
+    encode_kites(
+        PAYLOAD_VERSION_2,
+        target,
+        baseline,
+        wind_particles,
+        sensor_forces,
+    )
+}
+
+/// [`encode_v2`] of two whole states (tests and tools).
+pub fn encode_state_v2(target: &QuantState, baseline: Option<&QuantState>) -> Vec<u8> {
+    let kites: Vec<&QuantKite> = target.kites.iter().collect();
+    let base: Option<Vec<&QuantKite>> = baseline.map(|b| b.kites.iter().collect());
+    encode_v2(
+        &kites,
+        base.as_deref(),
+        &target.wind_particles,
+        &target.sensor_forces,
+    )
+}
+
+fn encode_kites(
+    version: u8,
+    target: &[&QuantKite],
+    baseline: Option<&[&QuantKite]>,
+    wind_particles: &[[i32; 3]],
+    sensor_forces: &[([i32; 3], [i32; 3])],
+) -> Vec<u8> {
+    let v2 = version == PAYLOAD_VERSION_2;
+    let mut out = Vec::with_capacity(64 + if v2 { 16 } else { 48 } * target.len());
+    out.push(version);
+    out.push(if baseline.is_some() { FLAG_DELTA } else { 0 });
+    // Kite count goes first; written as a fixed-size hole then moved into place (below).
+    let mut body = Vec::with_capacity(out.capacity());
+    let mut count = 0u64;
+    let mut prev_id = 0u32;
+    let mut put_id = |body: &mut Vec<u8>, id: u32| {
+        put_uvarint(body, if v2 { (id - prev_id) as u64 } else { id as u64 });
+        prev_id = id;
+    };
+    // Merge walk: in version 2 the baseline's kites missing from the target are removed.
+    let mut gone = baseline
+        .filter(|_| v2)
+        .map(|b| b.iter().map(|k| k.id).peekable());
+    // Both lists ascend by id: the baseline's kite of each target kite is found by walking.
+    let mut base_at = 0usize;
+    for k in target {
+        let base_kite = baseline.and_then(|b| {
+            while base_at < b.len() && b[base_at].id < k.id {
+                base_at += 1;
+            }
+            b.get(base_at).copied().filter(|bk| bk.id == k.id)
+        });
+        if let Some(g) = gone.as_mut() {
+            while let Some(id) = g.next_if(|&id| id < k.id) {
+                put_id(&mut body, id);
+                body.push(KIND_REMOVED);
+                count += 1;
+            }
+            g.next_if(|&id| id == k.id);
+        }
+        match base_kite {
+            Some(b) if v2 && (std::ptr::eq(b, *k) || b == *k) => {}
             Some(b) if b.tails == k.tails && b.words.len() == k.words.len() => {
-                encode_changed(&mut out, k, b)
+                put_id(&mut body, k.id);
+                encode_changed(&mut body, k, b);
+                count += 1;
             }
             _ => {
-                out.push(KIND_FULL);
-                put_uvarint(&mut out, k.tails as u64);
-                put_uvarint(&mut out, k.words.len() as u64);
+                put_id(&mut body, k.id);
+                body.push(KIND_FULL);
+                put_uvarint(&mut body, k.tails as u64);
+                put_uvarint(&mut body, k.words.len() as u64);
                 for &w in &k.words {
-                    put_ivarint(&mut out, w as i64);
+                    put_ivarint(&mut body, w as i64);
                 }
+                count += 1;
             }
         }
     }
-    put_uvarint(&mut out, target.wind_particles.len() as u64);
+    if let Some(g) = gone.as_mut() {
+        for id in g {
+            put_id(&mut body, id);
+            body.push(KIND_REMOVED);
+            count += 1;
+        }
+    }
+    put_uvarint(&mut out, count);
+    out.extend_from_slice(&body);
+    put_uvarint(&mut out, wind_particles.len() as u64);
     let mut prev = [0i64; 3];
-    for p in &target.wind_particles {
+    for p in wind_particles {
         put_chain(&mut out, p, &mut prev);
     }
-    put_uvarint(&mut out, target.sensor_forces.len() as u64);
+    put_uvarint(&mut out, sensor_forces.len() as u64);
     let mut prev = [0i64; 3];
-    for (p, d) in &target.sensor_forces {
+    for (p, d) in sensor_forces {
         put_chain(&mut out, p, &mut prev);
         for &c in d {
             put_ivarint(&mut out, c as i64);
@@ -128,9 +248,10 @@ fn put_chain(out: &mut Vec<u8>, p: &[i32; 3], prev: &mut [i64; 3]) {
 pub fn decode(payload: &[u8], baseline: Option<&QuantState>) -> Result<QuantState, DeltaError> {
     let mut r = Reader::new(payload);
     let version = r.u8()?;
-    if version != PAYLOAD_VERSION {
+    if version != PAYLOAD_VERSION && version != PAYLOAD_VERSION_2 {
         return Err(DeltaError::Version(version));
     }
+    let v2 = version == PAYLOAD_VERSION_2;
     let flags = r.u8()?;
     if flags & !FLAG_DELTA != 0 {
         return Err(DeltaError::Flags(flags));
@@ -143,13 +264,40 @@ pub fn decode(payload: &[u8], baseline: Option<&QuantState>) -> Result<QuantStat
     // A kite record takes at least 2 bytes (id and kind).
     let n_kites = r.count(2)?;
     let mut kites: Vec<QuantKite> = Vec::with_capacity(n_kites);
+    // Version 2: the baseline's kites not listed are kept; `next_kept` walks them in id order.
+    let kept: &[QuantKite] = match baseline {
+        Some(b) if v2 => &b.kites,
+        _ => &[],
+    };
+    let mut next_kept = 0usize;
+    let mut prev_id: Option<u32> = None;
     for _ in 0..n_kites {
         let at = r.position();
-        let id = u32::try_from(r.uvarint()?).map_err(|_| DeltaError::OutOfRange(at))?;
-        if kites.last().is_some_and(|k| k.id >= id) {
+        let raw = r.uvarint()?;
+        let id = match prev_id {
+            // Version 2 lists ids as gaps; a gap of 0 would repeat a kite (refused below).
+            Some(p) if v2 => (p as u64).saturating_add(raw),
+            _ => raw,
+        };
+        let id = u32::try_from(id).map_err(|_| DeltaError::OutOfRange(at))?;
+        if prev_id.is_some_and(|p| p >= id) {
             return Err(DeltaError::KiteOrder(id));
         }
+        prev_id = Some(id);
+        while next_kept < kept.len() && kept[next_kept].id < id {
+            kites.push(kept[next_kept].clone());
+            next_kept += 1;
+        }
+        if next_kept < kept.len() && kept[next_kept].id == id {
+            next_kept += 1;
+        }
         let kind = r.u8()?;
+        if v2 && kind == KIND_REMOVED {
+            if baseline.and_then(|b| b.kite(id)).is_none() {
+                return Err(DeltaError::NotInBaseline(id));
+            }
+            continue;
+        }
         let kite = match kind {
             KIND_FULL => {
                 let at = r.position();
@@ -186,6 +334,7 @@ pub fn decode(payload: &[u8], baseline: Option<&QuantState>) -> Result<QuantStat
         };
         kites.push(kite);
     }
+    kites.extend(kept[next_kept..].iter().cloned());
     let n = r.count(3)?;
     let mut wind_particles = Vec::with_capacity(n);
     let mut prev = [0i64; 3];

@@ -32,9 +32,15 @@ pub mod smallest_three;
 pub mod strict;
 pub mod varint;
 
-/// Version of the wire format. A client whose hello names another version is refused with
+/// Version of the wire format this code speaks. Version 2 adds the client's `view` message and
+/// the interest-managed snapshot payload ([`delta::PAYLOAD_VERSION_2`]: a kite not listed keeps
+/// its state). The server accepts hellos of [`OLDEST_PROTOCOL_VERSION`] up to this one and
+/// speaks to each client in the version its hello named; any other is refused with
 /// [`msg::ErrorCode::VersionMismatch`].
-pub const PROTOCOL_VERSION: u16 = 1;
+pub const PROTOCOL_VERSION: u16 = 2;
+/// The oldest version the server still serves: version 1 clients get every kite in every
+/// snapshot, at full detail (a correct, costlier stream), and may not send `view`.
+pub const OLDEST_PROTOCOL_VERSION: u16 = 1;
 
 /// Identifies a kite in a room for the room's lifetime (never reused within a room).
 pub type KiteId = u32;

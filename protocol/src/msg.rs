@@ -22,7 +22,8 @@ pub enum Role {
 pub enum ClientMsg {
     /// First message of every connection; anything else first is an error.
     Hello {
-        /// Must equal [`crate::PROTOCOL_VERSION`].
+        /// [`crate::OLDEST_PROTOCOL_VERSION`] to [`crate::PROTOCOL_VERSION`]; the welcome
+        /// answers in the same version.
         version: u16,
         /// Shown above the pilot's kite; at most 32 characters.
         name: String,
@@ -39,6 +40,18 @@ pub enum ClientMsg {
     Ack { tick: Tick },
     /// Round-trip probe; answered by [`ServerMsg::Pong`] with the same `nonce`.
     Ping { nonce: u64 },
+    /// Where the client's camera is (version 2 only; from a version-1 client it is malformed).
+    /// Sent when the camera moves, at most 10 per second: the server sends the kites near it
+    /// more often and in more detail.
+    View(View),
+}
+
+/// A client's camera: eye and the point it looks at, metres, and its vertical field of view.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct View {
+    pub eye: [f32; 3],
+    pub target: [f32; 3],
+    pub fov_deg: f32,
 }
 
 /// What a pilot does with the line: where the hand goes, how fast the line reels, a tug.

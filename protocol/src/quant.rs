@@ -132,7 +132,27 @@ pub struct QuantKite {
     pub id: KiteId,
     /// Number of tails (their words end the vector).
     pub tails: u32,
+    /// [`kite_word_count`] words, or the coarse form of a far kite (protocol version 2): the
+    /// first [`word::LINE_INNER`] only, which decodes to a straight line and no tail points.
     pub words: Vec<i32>,
+}
+
+impl QuantKite {
+    /// The coarse form: kite pose, line length, tension, hand and line end; no inner line
+    /// points and no tails (far kites, whose line shape and tails are a few pixels).
+    pub fn coarse(&self) -> QuantKite {
+        QuantKite {
+            id: self.id,
+            tails: self.tails,
+            words: self.words[..self.words.len().min(word::LINE_INNER)].to_vec(),
+        }
+    }
+
+    /// True for the coarse form of a kite whose full form has more words.
+    pub fn is_coarse(&self, ranges: &QuantRanges) -> bool {
+        self.words.len() == word::LINE_INNER
+            && kite_word_count(ranges, self.tails as usize) != word::LINE_INNER
+    }
 }
 
 /// Quantized state: kites in ascending id order, then wind particles and sensor forces.
@@ -230,8 +250,9 @@ impl QuantState {
     }
 
     /// Decodes to metres with the `ranges` the state was quantized with. Lines come back with
-    /// `line_points` points (the first is the hand), tails with `tail_points` each. A kite whose
-    /// word count does not match its tails is skipped.
+    /// `line_points` points (the first is the hand), tails with `tail_points` each; a coarse
+    /// kite with a straight line and no tails. A kite whose word count matches neither form
+    /// is skipped.
     pub fn dequantize(&self, ranges: &QuantRanges) -> WorldState {
         let kites = self
             .kites
@@ -317,7 +338,8 @@ fn quantize_kite(k: &KiteState, r: &QuantRanges) -> QuantKite {
 
 fn dequantize_kite(k: &QuantKite, r: &QuantRanges) -> Option<KiteState> {
     let w = &k.words;
-    if w.len() != kite_word_count(r, k.tails as usize) {
+    let coarse = k.is_coarse(r);
+    if !coarse && w.len() != kite_word_count(r, k.tails as usize) {
         return None;
     }
     let step = r.position_step_m as f64;
@@ -335,17 +357,17 @@ fn dequantize_kite(k: &QuantKite, r: &QuantRanges) -> Option<KiteState> {
     line.push(f32s(hand));
     for j in 1..n_line - 1 {
         let chord = lerp(hand, end, j as f64 / (n_line - 1) as f64);
-        line.push(f32s(dq_relative(
-            &w[word::LINE_INNER + 3 * (j - 1)..],
-            chord,
-            pstep,
-        )));
+        line.push(f32s(if coarse {
+            chord
+        } else {
+            dq_relative(&w[word::LINE_INNER + 3 * (j - 1)..], chord, pstep)
+        }));
     }
     line.push(f32s(end));
     let n_tail = r.tail_points.max(1) as usize;
     let mut at = word::LINE_INNER + 3 * (n_line - 2);
     let mut tails = Vec::with_capacity(k.tails as usize);
-    for _ in 0..k.tails {
+    for _ in 0..if coarse { 0 } else { k.tails } {
         let mut prev = pos;
         let mut tail = Vec::with_capacity(n_tail);
         for _ in 0..n_tail {

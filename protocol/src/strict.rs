@@ -58,6 +58,9 @@ struct Fields {
     tug: Option<Option<f32>>,
     tick: Option<u64>,
     nonce: Option<u64>,
+    eye: Option<[f32; 3]>,
+    target: Option<[f32; 3]>,
+    fov_deg: Option<f32>,
 }
 
 struct MsgVisitor;
@@ -100,6 +103,9 @@ impl<'de> Visitor<'de> for MsgVisitor {
                 "tug" => put(m, &mut f.tug, &key)?,
                 "tick" => put(m, &mut f.tick, &key)?,
                 "nonce" => put(m, &mut f.nonce, &key)?,
+                "eye" => put(m, &mut f.eye, &key)?,
+                "target" => put(m, &mut f.target, &key)?,
+                "fov_deg" => put(m, &mut f.fov_deg, &key)?,
                 _ => {
                     map.next_value::<IgnoredAny>()?;
                 }
@@ -138,6 +144,11 @@ impl Fields {
             "ping" => ClientMsg::Ping {
                 nonce: need(self.nonce, "nonce", k)?,
             },
+            "view" => ClientMsg::View(crate::msg::View {
+                eye: need(self.eye, "eye", k)?,
+                target: need(self.target, "target", k)?,
+                fov_deg: need(self.fov_deg, "fov_deg", k)?,
+            }),
             other => return Err(format!("unknown message type {other:?}")),
         })
     }
@@ -185,6 +196,11 @@ mod tests {
             }),
             ClientMsg::Ack { tick: 1 << 40 },
             ClientMsg::Ping { nonce: 9 },
+            ClientMsg::View(crate::msg::View {
+                eye: [1.0, 2.0, 3.0],
+                target: [0.0, 20.0, -4.5],
+                fov_deg: 60.0,
+            }),
         ] {
             assert_eq!(decode_client(&encode_client(&m)).expect("decodes"), m);
         }
@@ -225,6 +241,12 @@ mod tests {
             mp(json!({"type": "ack"})),
             mp(json!({"type": "input"})),
             mp(json!({"type": "view", "x": 1})),
+            mp(
+                json!({"type": "view", "eye": [1.0, 2.0], "target": [0.0, 0.0, 0.0], "fov_deg": 60.0}),
+            ),
+            mp(
+                json!({"type": "view", "eye": [1.0, 2.0, 3.0], "target": [0.0, 0.0, 0.0], "fov_deg": "wide"}),
+            ),
             mp(json!({"nonce": 9})),
             // Not a map at all.
             mp(json!("ping")),

@@ -15,6 +15,10 @@ pub const DEFAULT_WEB_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../web-c
 /// The room a client lands in when it names none, created at start-up.
 pub const FESTIVAL: &str = "festival";
 
+/// The 200-kite festival (`festival-200.toml`): listed after `festival` when its scene exists.
+/// It keeps its 200 kites in the sky, a pilot taking a server kite's place.
+pub const FESTIVAL_200: &str = "festival-200";
+
 /// Scene files whose name starts so are rooms (the thesis scenes); the scene directory also
 /// holds experiment scenes that are not.
 pub const THESIS_PREFIX: &str = "thesis-";
@@ -45,7 +49,7 @@ pub struct ServerConfig {
     /// Rooms that require a passcode: room name to passcode.
     pub passcodes: HashMap<String, String>,
     /// Rooms clients may join (created when first joined); the first is created at start-up.
-    /// Empty: `festival`, then every `thesis-*` scene file of `scene_dir` by name
+    /// Empty: `festival`, `festival-200` (when its scene file is there), then every `thesis-*` scene file of `scene_dir` by name
     /// (`thesis-single`, `thesis-bridle`, ..., and their `-table` variants).
     pub rooms: Vec<String>,
     /// Threads stepping the festival's physics, the room thread included. 1: a festival of
@@ -253,6 +257,13 @@ impl ServerConfig {
             })
             .collect();
         found.sort();
+        if self
+            .scene_dir
+            .join(format!("{FESTIVAL_200}.toml"))
+            .is_file()
+        {
+            found.insert(0, FESTIVAL_200.to_string());
+        }
         found.insert(0, FESTIVAL.to_string());
         found
     }

@@ -18,7 +18,7 @@ use bytes::Bytes;
 use kitefest_protocol::codec::{decode_client, encode_server, DecodeError};
 use kitefest_protocol::msg::{ClientMsg, ErrorCode, Input, Role, ServerMsg};
 use kitefest_protocol::quant::QuantRanges;
-use kitefest_protocol::PROTOCOL_VERSION;
+use kitefest_protocol::{OLDEST_PROTOCOL_VERSION, PROTOCOL_VERSION};
 use tokio::sync::{mpsc, oneshot, watch};
 use tokio::time::{timeout, Instant};
 
@@ -294,10 +294,13 @@ async fn run(conn: &mut Conn, ctx: &ConnContext, peer: IpAddr) -> Result<Ended, 
             "the first message must be a hello",
         ));
     };
-    if version != PROTOCOL_VERSION {
+    if !(OLDEST_PROTOCOL_VERSION..=PROTOCOL_VERSION).contains(&version) {
         return Err(close(
             ErrorCode::VersionMismatch,
-            format!("client speaks protocol {version}, this server {PROTOCOL_VERSION}"),
+            format!(
+                "client speaks protocol {version}, this server {OLDEST_PROTOCOL_VERSION} to \
+                 {PROTOCOL_VERSION}"
+            ),
         ));
     }
     let room_name = room;
@@ -338,6 +341,7 @@ async fn run(conn: &mut Conn, ctx: &ConnContext, peer: IpAddr) -> Result<Ended, 
         let (reply_tx, reply) = oneshot::channel();
         let req = JoinRequest {
             player_id: player,
+            version,
             name: name.clone(),
             role,
             passcode: passcode.clone(),
@@ -415,6 +419,8 @@ async fn joined(
     let (room, player, role) = (*room, *player, *role);
     let write_stall = conn.limits.write_stall;
     let idle_timeout = conn.limits.idle_timeout;
+    // The protocol version this client speaks (the welcome answers in the hello's).
+    let version = welcome.version;
     if conn.send_msg(&ServerMsg::Welcome(welcome)).await.is_err() {
         return Ok(Ended::Aborted);
     }
@@ -468,6 +474,17 @@ async fn joined(
                         }
                     }
                     Inbound::Msg(ClientMsg::Ack { tick }) => send_cmd(room, RoomCmd::Ack { player, tick }).await?,
+                    // The camera of a version-2 client; version 1 has no such message.
+                    Inbound::Msg(ClientMsg::View(view)) => {
+                        if version < 2 {
+                            return Err(close(ErrorCode::Malformed, "`view` is a protocol version 2 message; the hello named version 1"));
+                        }
+                        let finite = view.eye.iter().chain(&view.target).chain([&view.fov_deg]).all(|c| c.is_finite());
+                        if !finite {
+                            return Err(close(ErrorCode::Malformed, "`view` with a non-finite number"));
+                        }
+                        send_cmd(room, RoomCmd::View { player, view }).await?;
+                    }
                     Inbound::Msg(ClientMsg::Ping { nonce }) => {
                         if conn.send_msg(&ServerMsg::Pong { nonce }).await.is_err() {
                             return Ok(Ended::Aborted);

@@ -20,6 +20,7 @@ pub mod connection;
 pub mod edge_io;
 pub mod experiments;
 pub mod http;
+pub mod interest;
 pub mod metrics;
 pub mod rate_limit;
 pub mod room;
@@ -28,6 +29,8 @@ pub mod rooms;
 pub mod sim;
 pub mod snapshot_codec;
 
+#[cfg(test)]
+mod interest_tests;
 #[cfg(test)]
 mod room_tests;
 

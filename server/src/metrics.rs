@@ -56,6 +56,11 @@ pub struct RoomMetrics {
     pub snapshot_encodings: Counter,
     /// Frames waiting in all send queues of the room, sampled at each snapshot.
     pub queued_frames: Gauge,
+    /// Interest groups in use (`crate::interest`), sampled at each snapshot.
+    pub interest_groups: Gauge,
+    /// Room thread CPU time spent making and queueing snapshots (quantizing, interest,
+    /// encoding, fan-out), ns: divided by the snapshots made, the encoder's cost per tick.
+    pub snapshot_send_cpu_ns: Counter,
     /// Bytes written to clients' WebSockets (payloads of binary frames).
     pub bytes_sent: Counter,
     pub frames_sent: Counter,
@@ -239,7 +244,7 @@ type PerRoom = (
 );
 
 /// Name (counters without `_total`), help, type and value of the rooms' plain series.
-const PER_ROOM: [PerRoom; 14] = [
+const PER_ROOM: [PerRoom; 16] = [
     (
         "kitefest_ticks_late",
         "Ticks started more than a period late.",
@@ -281,6 +286,18 @@ const PER_ROOM: [PerRoom; 14] = [
         "Delta encodings (one per distinct baseline per snapshot).",
         MetricType::Counter,
         |m| &m.snapshot_encodings,
+    ),
+    (
+        "kitefest_interest_groups",
+        "Interest groups in use (clients sharing snapshot payloads).",
+        MetricType::Gauge,
+        |m| &m.interest_groups,
+    ),
+    (
+        "kitefest_snapshot_send_cpu_ns",
+        "Room thread CPU time making and queueing snapshots, ns.",
+        MetricType::Counter,
+        |m| &m.snapshot_send_cpu_ns,
     ),
     (
         "kitefest_send_queue_frames",

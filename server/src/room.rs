@@ -6,22 +6,27 @@
 //! A tick, in order:
 //! 1. inputs: each pilot's latest input drives its own kite only; server-flown kites sway;
 //! 2. the world steps `1 / tick_hz` seconds (in scene-sized sub-steps);
-//! 3. on snapshot ticks the state is quantized once into the history ring, encoded once per
-//!    distinct baseline (the tick a client last acknowledged, if still in the ring, else a
-//!    keyframe) and the same bytes are queued to every client on that baseline;
+//! 3. on snapshot ticks the state is quantized once; each interest group ([`crate::interest`]:
+//!    version-1 clients, or version-2 clients by viewpoint cell and own kite) makes its shown
+//!    state from it, which is encoded once per distinct baseline (the group state last queued
+//!    to a client, if still kept, else a keyframe) and the same bytes are queued to every
+//!    client of that group on that baseline;
 //! 4. events (joined, left, kite added, removed, reset) go to every client.
 
-use std::collections::VecDeque;
 use std::sync::Arc;
 
 use bytes::Bytes;
 use glam::Vec3;
 use kitefest_protocol::codec::encode_server;
+use kitefest_protocol::delta;
 use kitefest_protocol::msg::{
-    ErrorCode, Event, Input, KiteInfo, Role, RoomInfo, ServerMsg, Snapshot, Welcome,
+    ErrorCode, Event, Input, KiteInfo, Role, RoomInfo, ServerMsg, Snapshot, View, Welcome,
 };
-use kitefest_protocol::quant::{QuantRanges, QuantState};
-use kitefest_protocol::{KiteId, PlayerId, Tick, PROTOCOL_VERSION};
+use kitefest_protocol::quant::{QuantKite, QuantRanges};
+use kitefest_protocol::{KiteId, PlayerId, Tick};
+use std::collections::HashMap;
+
+use crate::interest::{GroupId, GroupKey, Interest, InterestConfig, Shown, TickKites};
 
 use crate::config::Limits;
 use crate::metrics::RoomMetrics;
@@ -80,6 +85,8 @@ pub struct RoomSetup {
 
 pub struct JoinRequest<L> {
     pub player_id: PlayerId,
+    /// Protocol version of the client's hello (1 or 2); the welcome answers in it.
+    pub version: u16,
     pub name: String,
     pub role: Role,
     pub passcode: Option<String>,
@@ -99,8 +106,17 @@ struct Client<L> {
     /// `None` for spectators.
     kite: Option<KiteId>,
     link: L,
-    /// Last snapshot tick the client decoded: its delta baseline while in the history ring.
+    /// Last snapshot tick the client decoded (acks are kept for the record; the baseline is
+    /// the last snapshot queued, which TCP delivers before the next).
     acked: Option<Tick>,
+    /// Protocol version of its hello: 1 gets every kite every snapshot.
+    version: u16,
+    /// Its camera (version 2), if it told it.
+    view: Option<View>,
+    /// Its interest group's key (kept while the viewpoint stays near the cell).
+    group_key: Option<GroupKey>,
+    /// The group state last queued to it, (group, tick): the baseline of its next snapshot.
+    last_queued: Option<(GroupId, Tick)>,
     /// Latest input; held until the next one (a hand target and a reel rate are states).
     input: PilotInput,
     /// A tug applies at one tick only.
@@ -148,8 +164,8 @@ pub struct RoomCore<L> {
     snapshot_due: f32,
     ranges: QuantRanges,
     clients: Vec<Client<L>>,
-    /// Quantized snapshots by tick, oldest first: the baselines clients may acknowledge.
-    history: VecDeque<(Tick, Arc<QuantState>)>,
+    /// Interest groups and the states they showed: the baselines of their clients.
+    interest: Interest,
     server_kites: Vec<ServerKite>,
     /// Kites kept in the sky: server-flown ones while no pilot is in the room.
     server_kites_full: usize,
@@ -173,7 +189,10 @@ impl<L: ClientLink> RoomCore<L> {
             snapshot_due: 1.0 - setup.snapshot_hz / setup.tick_hz,
             ranges: QuantRanges::default(),
             clients: Vec::new(),
-            history: VecDeque::new(),
+            interest: Interest::new(InterestConfig {
+                history: setup.limits.history_snapshots.clamp(1, 16),
+                ..InterestConfig::default()
+            }),
             server_kites: Vec::new(),
             server_kites_full: 0,
             next_server_kite: 1,
@@ -261,7 +280,28 @@ impl<L: ClientLink> RoomCore<L> {
                 Some(match self.setup.policy {
                     PilotPolicy::NewKite => {
                         let color = free_color(&self.world, req.player_id as usize);
-                        self.world.add_pilot_kite(&name, color)
+                        // A server kite about to give way: the pilot takes its hand and line.
+                        let full = self.server_kites_full.saturating_sub(pilots + 1);
+                        let retired = (self.server_kites.len() > full)
+                            .then(|| self.server_kites.pop())
+                            .flatten()
+                            .and_then(|s| {
+                                let len = self
+                                    .world
+                                    .kite_views()
+                                    .iter()
+                                    .find(|v| v.id == s.id)
+                                    .map(|v| v.line_length_m);
+                                self.world.remove_kite(s.id);
+                                self.events.push(Event::KiteRemoved { kite_id: s.id });
+                                len.map(|l| (s.hand0, l))
+                            });
+                        match retired {
+                            Some((hand, len)) => {
+                                self.world.add_pilot_kite_at(&name, color, hand, len)
+                            }
+                            None => self.world.add_pilot_kite(&name, color),
+                        }
                     }
                     PilotPolicy::SceneKite => {
                         let taken: Vec<KiteId> =
@@ -297,6 +337,10 @@ impl<L: ClientLink> RoomCore<L> {
             kite,
             link: req.link,
             acked: None,
+            version: req.version,
+            view: None,
+            group_key: None,
+            last_queued: None,
             input: PilotInput::default(),
             tug_pending: 0.0,
             seq_received: 0,
@@ -313,7 +357,7 @@ impl<L: ClientLink> RoomCore<L> {
         }
         self.update_gauges();
         Ok(Welcome {
-            version: PROTOCOL_VERSION,
+            version: req.version,
             player_id: req.player_id,
             kite_id: kite,
             tick_hz: self.setup.tick_hz,
@@ -357,6 +401,18 @@ impl<L: ClientLink> RoomCore<L> {
         };
         c.tug_pending = c.tug_pending.max(input.tug.clamp(0.0, 1.0));
         c.seq_received = input.seq;
+    }
+
+    /// Where a (version 2) client's camera is; the connection has checked that it is finite.
+    pub fn view(&mut self, player: PlayerId, view: View) {
+        if let Some(c) = self.clients.iter_mut().find(|c| c.id == player) {
+            c.view = Some(view);
+        }
+    }
+
+    /// Interest groups in use (metrics and tests).
+    pub fn interest_groups(&self) -> usize {
+        self.interest.group_count()
     }
 
     /// The client decoded the snapshot of `tick`; later acks only (TCP keeps order).
@@ -431,42 +487,94 @@ impl<L: ClientLink> RoomCore<L> {
     }
 
     fn send_snapshot(&mut self) {
+        let cpu0 = crate::room_runner::thread_cpu_time();
         let limits = &self.setup.limits;
         let state = snapshot_codec::world_state(
             &self.world,
             limits.max_wind_particles,
             limits.max_sensor_forces,
         );
-        let target = Arc::new(snapshot_codec::quantize(&state, &self.ranges));
-        self.history.push_back((self.tick, target.clone()));
-        while self.history.len() > limits.history_snapshots {
-            self.history.pop_front();
+        let q = snapshot_codec::quantize(&state, &self.ranges);
+        let (wind_particles, sensor_forces) = (q.wind_particles, q.sensor_forces);
+        let kites = TickKites::new(q.kites, &self.ranges);
+        // Each client's group: version 1 all in one; version 2 by viewpoint cell and own kite.
+        let centre = room_centre(&kites);
+        let mut used: Vec<GroupId> = Vec::with_capacity(self.clients.len());
+        let mut client_groups: Vec<GroupId> = Vec::with_capacity(self.clients.len());
+        for c in &mut self.clients {
+            let key = if c.version < 2 {
+                GroupKey::Everything
+            } else {
+                let own_pos = c
+                    .kite
+                    .and_then(|k| kites.full.binary_search_by_key(&k, |q| q.id).ok())
+                    .map(|i| kites.positions[i]);
+                let point = c
+                    .view
+                    .map(|v| Vec3::from(v.eye))
+                    .or(own_pos)
+                    .unwrap_or(centre);
+                match c.group_key {
+                    Some(k @ GroupKey::View { cell, own })
+                        if own == c.kite && self.interest.near_cell(point, cell) =>
+                    {
+                        k
+                    }
+                    _ => GroupKey::View {
+                        cell: self.interest.cell(point),
+                        own: c.kite,
+                    },
+                }
+            };
+            c.group_key = Some(key);
+            let g = self.interest.group(key);
+            client_groups.push(g);
+            used.push(g);
         }
-        // One payload per distinct baseline; one message per (baseline, input echo): every
-        // spectator on a baseline shares one buffer, pilots share the payload encoding.
-        let mut cache = SnapshotCache::default();
+        used.sort_unstable();
+        used.dedup();
+        self.interest.update(self.tick, &kites, &used);
+        let mut cache = SnapshotCache {
+            wind_particles: &wind_particles,
+            sensor_forces: &sensor_forces,
+            payloads: HashMap::new(),
+            frames: HashMap::new(),
+        };
         let mut gone = Vec::new();
         let mut queued_frames = 0usize;
-        for c in &mut self.clients {
+        for (c, &g) in self.clients.iter_mut().zip(&client_groups) {
+            let Some(target) = self.interest.shown(g, self.tick) else {
+                continue;
+            };
             let baseline = c
-                .acked
-                .and_then(|a| self.history.iter().find(|(t, _)| *t == a && a < self.tick));
+                .last_queued
+                .and_then(|(bg, bt)| self.interest.shown(bg, bt).map(|s| ((bg, bt), s)));
             let frame = cache.frame(
                 self.tick,
-                &target,
-                baseline.map(|(t, q)| (*t, q.as_ref())),
+                (g, target),
+                baseline,
+                c.version,
                 c.seq_applied,
                 &self.metrics,
             );
-            if !queue_snapshot(c, frame, limits, &self.metrics) {
-                gone.push(c.id);
+            match queue_snapshot(c, frame, limits, &self.metrics) {
+                Queued::Yes => c.last_queued = Some((g, self.tick)),
+                Queued::Dropped => {}
+                Queued::Gone => gone.push(c.id),
             }
             queued_frames += limits.send_queue_frames.saturating_sub(c.link.free_slots());
         }
         self.metrics.queued_frames.set(queued_frames as i64);
+        self.metrics
+            .interest_groups
+            .set(self.interest.group_count() as i64);
         for id in gone {
             self.leave(id);
         }
+        let cpu = crate::room_runner::thread_cpu_time().saturating_sub(cpu0);
+        self.metrics
+            .snapshot_send_cpu_ns
+            .inc_by(cpu.as_nanos() as u64);
     }
 
     fn flush_events(&mut self) {
@@ -585,61 +693,91 @@ fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
     a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
 }
 
-/// The snapshot messages of one tick: one payload per distinct baseline, one message per
-/// (baseline, input echo), each encoded once and shared by every client that needs it.
-#[derive(Default)]
-struct SnapshotCache {
-    payloads: Vec<(Option<Tick>, Vec<u8>)>,
-    frames: Vec<((Option<Tick>, u32), Bytes)>,
+/// Centre of the kites' positions (the viewpoint of a spectator that told no view).
+fn room_centre(kites: &TickKites) -> Vec3 {
+    if kites.positions.is_empty() {
+        return Vec3::ZERO;
+    }
+    kites.positions.iter().copied().sum::<Vec3>() / kites.positions.len() as f32
 }
 
-impl SnapshotCache {
-    /// The message for a client on `baseline` (none: a keyframe) whose last applied input is
-    /// `ack_input`, encoded on first use.
+/// The snapshot messages of one tick: one payload per (baseline, group), one message per
+/// (baseline, group, input echo), each encoded once and shared by every client that needs it.
+struct SnapshotCache<'a> {
+    wind_particles: &'a [[i32; 3]],
+    sensor_forces: &'a [([i32; 3], [i32; 3])],
+    payloads: HashMap<(Option<(GroupId, Tick)>, GroupId), Bytes>,
+    frames: HashMap<(Option<(GroupId, Tick)>, GroupId, u32), Bytes>,
+}
+
+impl SnapshotCache<'_> {
+    /// The message for a client of group `target` on `baseline` (none: a keyframe) whose last
+    /// applied input is `ack_input`, encoded on first use; version-1 clients get payload
+    /// version 1 (they are all in the one group that shows every kite).
     fn frame(
         &mut self,
         tick: Tick,
-        target: &QuantState,
-        baseline: Option<(Tick, &QuantState)>,
+        (group, target): (GroupId, &Shown),
+        baseline: Option<((GroupId, Tick), &Shown)>,
+        version: u16,
         ack_input: u32,
         metrics: &RoomMetrics,
     ) -> Bytes {
-        let base_tick = baseline.map(|(t, _)| t);
-        let key = (base_tick, ack_input);
-        if let Some((_, f)) = self.frames.iter().find(|(k, _)| *k == key) {
+        let base_key = baseline.map(|(k, _)| k);
+        let key = (base_key, group, ack_input);
+        if let Some(f) = self.frames.get(&key) {
             return f.clone();
         }
-        let payload = match self.payloads.iter().find(|(b, _)| *b == base_tick) {
-            Some((_, p)) => p.clone(),
+        let payload = match self.payloads.get(&(base_key, group)) {
+            Some(p) => p.clone(),
             None => {
-                let p = snapshot_codec::encode(target, baseline.map(|(_, q)| q));
+                let t: Vec<&QuantKite> = target.iter().map(|k| k.as_ref()).collect();
+                let b: Option<Vec<&QuantKite>> =
+                    baseline.map(|(_, s)| s.iter().map(|k| k.as_ref()).collect());
+                let encode = if version < 2 {
+                    delta::encode_v1
+                } else {
+                    delta::encode_v2
+                };
+                let p = Bytes::from(encode(
+                    &t,
+                    b.as_deref(),
+                    self.wind_particles,
+                    self.sensor_forces,
+                ));
                 metrics.snapshot_encodings.inc();
-                self.payloads.push((base_tick, p.clone()));
+                self.payloads.insert((base_key, group), p.clone());
                 p
             }
         };
         let msg = ServerMsg::Snapshot(Snapshot {
             tick,
-            baseline: base_tick.unwrap_or(tick),
-            keyframe: base_tick.is_none(),
+            baseline: base_key.map_or(tick, |(_, t)| t),
+            keyframe: base_key.is_none(),
             ack_input,
-            payload,
+            payload: payload.to_vec(),
         });
         let f = Bytes::from(encode_server(&msg));
-        self.frames.push((key, f.clone()));
+        self.frames.insert(key, f.clone());
         f
     }
 }
 
+enum Queued {
+    Yes,
+    Dropped,
+    Gone,
+}
+
 /// Queues a snapshot for a client, keeping `event_reserve_frames` of its queue for events; a
 /// client that has not read `max_dropped_in_row` snapshots is kicked as too slow. Returns
-/// whether the client stays.
+/// whether it was queued, dropped or the client is gone.
 fn queue_snapshot<L: ClientLink>(
     c: &mut Client<L>,
     frame: Bytes,
     limits: &Limits,
     metrics: &RoomMetrics,
-) -> bool {
+) -> Queued {
     let sent = if c.link.free_slots() <= limits.event_reserve_frames {
         Err(LinkError::Full)
     } else {
@@ -649,7 +787,7 @@ fn queue_snapshot<L: ClientLink>(
         Ok(()) => {
             c.dropped_in_row = 0;
             metrics.snapshots_queued.inc();
-            true
+            Queued::Yes
         }
         Err(LinkError::Full) => {
             c.dropped_in_row += 1;
@@ -657,10 +795,10 @@ fn queue_snapshot<L: ClientLink>(
             if c.dropped_in_row > limits.max_dropped_in_row {
                 let why = format!("{} snapshots in a row not read", c.dropped_in_row);
                 c.link.kick(ErrorCode::TooSlow, why);
-                return false;
+                return Queued::Gone;
             }
-            true
+            Queued::Dropped
         }
-        Err(LinkError::Closed) => false,
+        Err(LinkError::Closed) => Queued::Gone,
     }
 }

@@ -70,6 +70,10 @@ pub enum RoomCmd {
         player: PlayerId,
         tick: Tick,
     },
+    View {
+        player: PlayerId,
+        view: kitefest_protocol::msg::View,
+    },
     Leave {
         player: PlayerId,
     },
@@ -220,7 +224,7 @@ fn room_loop(
 }
 
 /// CPU time this thread has used (zero where the clock is not available).
-fn thread_cpu_time() -> Duration {
+pub(crate) fn thread_cpu_time() -> Duration {
     #[cfg(unix)]
     {
         let mut ts = libc::timespec {
@@ -250,6 +254,7 @@ fn drain_commands(room: &mut RoomCore<ChannelLink>, rx: &mut mpsc::Receiver<Room
             }
             RoomCmd::Input { player, input } => room.input(player, input),
             RoomCmd::Ack { player, tick } => room.ack(player, tick),
+            RoomCmd::View { player, view } => room.view(player, view),
             RoomCmd::Leave { player } => room.leave(player),
         }
     }

@@ -88,6 +88,7 @@ fn room(server_kites: usize) -> (RoomCore<FakeLink>, Arc<RoomMetrics>) {
 fn join(room: &mut RoomCore<FakeLink>, id: u32, role: Role, link: &FakeLink) -> Option<u32> {
     let req = JoinRequest {
         player_id: id,
+        version: kitefest_protocol::PROTOCOL_VERSION,
         name: format!("p{id}"),
         role,
         passcode: None,
@@ -134,18 +135,18 @@ fn snapshots_go_out_at_the_snapshot_rate() {
 fn one_encoding_per_distinct_baseline_shared_by_its_clients() {
     let (mut r, m) = room(1);
     let links: Vec<FakeLink> = (0..10).map(|_| FakeLink::new(100)).collect();
-    for (i, l) in links.iter().enumerate() {
+    // Five clients get the first snapshot; five join after it.
+    for (i, l) in links[..5].iter().enumerate() {
         join(&mut r, i as u32 + 1, Role::Spectator, l);
     }
     while !r.tick() {}
     let first_snap = snapshots(&links[0].take())[0].clone();
     let first = first_snap.tick;
-    for l in &links[1..] {
+    for l in &links[1..5] {
         l.take();
     }
-    // Half acknowledge the first snapshot, half never acknowledge.
-    for i in 0..5 {
-        r.ack(i + 1, first);
+    for (i, l) in links[5..].iter().enumerate() {
+        join(&mut r, i as u32 + 6, Role::Spectator, l);
     }
     let before = m.snapshot_encodings.get();
     while !r.tick() {}
@@ -153,27 +154,33 @@ fn one_encoding_per_distinct_baseline_shared_by_its_clients() {
     assert_eq!(
         after - before,
         2,
-        "two baselines (the acked tick, none): two encodings"
+        "two baselines (the snapshot queued before, none): two encodings"
     );
     let frames: Vec<Bytes> = links
         .iter()
-        .map(|l| l.take().pop().expect("a frame"))
+        .filter_map(|l| {
+            l.take()
+                .into_iter()
+                .rev()
+                .find(|f| !snapshots(std::slice::from_ref(f)).is_empty())
+        })
         .collect();
+    assert_eq!(frames.len(), 10);
     for group in [&frames[..5], &frames[5..]] {
         assert!(
             group.iter().all(|f| f.as_ptr() == group[0].as_ptr()),
             "same buffer for every client on a baseline"
         );
     }
-    let acked = &snapshots(&frames[..1])[0];
+    let older = &snapshots(&frames[..1])[0];
     let fresh = &snapshots(&frames[5..6])[0];
-    assert_eq!((acked.baseline, acked.keyframe), (first, false));
+    assert_eq!((older.baseline, older.keyframe), (first, false));
     assert_eq!((fresh.baseline, fresh.keyframe), (fresh.tick, true));
     // The delta against the baseline decodes to exactly the state the keyframe carries.
     let base: QuantState =
         snapshot_codec::decode(&first_snap.payload, None).expect("first keyframe decodes");
     let key = snapshot_codec::decode(&fresh.payload, None).expect("keyframe decodes");
-    let delta = snapshot_codec::decode(&acked.payload, Some(&base)).expect("delta decodes");
+    let delta = snapshot_codec::decode(&older.payload, Some(&base)).expect("delta decodes");
     assert_eq!(delta, key);
     assert_ne!(key, base, "the world moved between the two snapshots");
 }
@@ -339,6 +346,7 @@ fn a_wrong_or_missing_passcode_is_refused() {
         let link = FakeLink::new(10);
         let req = JoinRequest {
             player_id: 1,
+            version: 2,
             name: "x".into(),
             role: Role::Pilot,
             passcode: code.map(String::from),

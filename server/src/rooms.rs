@@ -7,7 +7,7 @@ use std::sync::{Arc, Mutex};
 use kitefest_protocol::msg::ErrorCode;
 use kitefest_protocol::PlayerId;
 
-use crate::config::{ServerConfig, FESTIVAL};
+use crate::config::{ServerConfig, FESTIVAL, FESTIVAL_200};
 use crate::room::{PilotPolicy, Refusal, RoomSetup};
 use crate::room_runner::RoomHandle;
 use crate::sim::kite::AeroModel;
@@ -156,7 +156,8 @@ impl Rooms {
 
     /// How room `room` is made from its scene.
     fn setup(&self, room: &str, scene: Scene) -> RoomSetup {
-        let festival_like = room == FESTIVAL;
+        // The festivals: pilots bring new kites (taking a server kite's place).
+        let festival_like = room == FESTIVAL || room == FESTIVAL_200;
         RoomSetup {
             name: room.into(),
             scene,
@@ -165,7 +166,7 @@ impl Rooms {
             } else {
                 PilotPolicy::SceneKite
             },
-            server_kites: if festival_like {
+            server_kites: if room == FESTIVAL {
                 self.config.festival_server_kites
             } else {
                 None

@@ -325,13 +325,24 @@ impl World {
             .fold(f32::MIN, f32::max);
         let side = if side == f32::MIN { 0.0 } else { side + 6.0 };
         let hand = across * side + Vec3::Y;
+        self.add_pilot_kite_at(name, color, hand, 20.0)
+    }
+
+    /// A pilot's kite on a new line of `length_m` from `hand`, launched at 50 degrees downwind
+    /// (a festival pilot taking a server kite's place).
+    pub fn add_pilot_kite_at(
+        &mut self,
+        name: &str,
+        color: &str,
+        hand: Vec3,
+        length_m: f32,
+    ) -> KiteId {
         let elevation = 50f32.to_radians();
-        let length_m = 20.0;
         let toward =
             hand + (self.wind.direction() * elevation.cos() + Vec3::Y * elevation.sin()) * length_m;
         let line_name = format!("pilot-{}", self.next_id);
         let spec: LineSpec = toml::from_str(&format!(
-            "name = \"{line_name}\"\nhand = [{}, {}, {}]\ntoward = [{}, {}, {}]\nlength_m = {length_m}\nsegment_length_m = 1.0\n",
+            "name = \"{line_name}\"\nhand = [{}, {}, {}]\ntoward = [{}, {}, {}]\nlength_m = {length_m:?}\nsegment_length_m = 1.0\n",
             hand.x, hand.y, hand.z, toward.x, toward.y, toward.z
         ))
         .expect("pilot line template parses");
