@@ -154,7 +154,8 @@ class Reader:
 def decode_payload(data, baseline):
     """Returns {"kites": {id: (tails, [words])}, "particles": [[w]*3], "sensors": [([w]*3, [w]*3)]}."""
     r = Reader(data)
-    if r.u8() != 1:
+    version = r.u8()
+    if version not in (1, 2):
         raise PayloadError("payload version")
     flags = r.u8()
     if flags & ~1:
@@ -162,13 +163,22 @@ def decode_payload(data, baseline):
     if flags & 1 and baseline is None:
         raise PayloadError("a delta without its baseline")
     kites, last_id = {}, -1
+    if version == 2 and flags & 1:
+        # Version 2: kites the payload does not list keep their baseline state.
+        kites = dict(baseline["kites"])
     for _ in range(r.uvarint()):
         kid = r.uvarint()
+        if version == 2 and last_id >= 0:
+            kid += last_id  # ids are gaps from the previous listed id
         if kid <= last_id:
             raise PayloadError("kite ids not ascending")
         last_id = kid
         kind = r.u8()
-        if kind == 0:
+        if version == 2 and kind == 3:
+            if baseline is None or kid not in baseline["kites"]:
+                raise PayloadError(f"kite {kid} removed but not in the baseline")
+            del kites[kid]
+        elif kind == 0:
             tails, n = r.uvarint(), r.uvarint()
             kites[kid] = (tails, [r.svarint() for _ in range(n)])
         elif kind in (1, 2):
@@ -200,7 +210,9 @@ def decode_payload(data, baseline):
 def decode_kite(tails, w, rg):
     """Section 6.3: the words of a kite to metres."""
     L, T = rg["line_points"], rg["tail_points"]
-    if len(w) != 15 + 3 * (L - 2) + 3 * T * tails:
+    full = 15 + 3 * (L - 2) + 3 * T * tails
+    coarse = len(w) == 15 and full != 15  # a far kite: straight line, no tail points
+    if len(w) != full and not coarse:
         raise PayloadError("word count does not match the tails")
     mn, ps, pt = rg["position_min"], rg["position_step_m"], rg["point_step_m"]
     P = [mn[a] + w[a] * ps for a in range(3)]
@@ -213,10 +225,10 @@ def decode_kite(tails, w, rg):
     line = [H]
     for j in range(1, L - 1):
         o = 15 + 3 * (j - 1)
-        line.append([H[a] + (E[a] - H[a]) * j / (L - 1) + w[o + a] * pt for a in range(3)])
+        line.append([H[a] + (E[a] - H[a]) * j / (L - 1) + (0 if coarse else w[o + a] * pt) for a in range(3)])
     line.append(E)
     at, tail_list = 15 + 3 * (L - 2), []
-    for _ in range(tails):
+    for _ in range(0 if coarse else tails):
         prev, tail = P, []
         for _ in range(T):
             prev = [prev[a] + w[at + a] * pt for a in range(3)]
@@ -319,9 +331,12 @@ def norm(v):
 def run(url, room, seconds):
     ws = WebSocket(url)
     send = lambda m: ws.send_binary(msgpack.packb(m, use_bin_type=True))
-    send({"type": "hello", "version": 1, "name": "python", "room": room, "passcode": None, "role": "pilot"})
+    send({"type": "hello", "version": 2, "name": "python", "room": room, "passcode": None, "role": "pilot"})
     msg = msgpack.unpackb(ws.recv(), raw=False)
     check(msg.get("type") == "welcome", f"expected a welcome, got {msg}")
+    check(msg.get("version") == 2, f"the welcome answers in version 2: {msg.get('version')}")
+    # Version 2: tell the server where the camera is (it then sends the kites near it more often).
+    send({"type": "view", "eye": [-20.0, 10.0, 0.0], "target": [10.0, 15.0, 0.0], "fov_deg": 60.0})
     welcome = msg
     rg = welcome["room"]["ranges"]
     mine = welcome["kite_id"]

@@ -1,9 +1,13 @@
 // Snapshot payload decoding, written from docs/protocol.md section 6: varint/zigzag words,
 // kites full or delta-coded against a baseline tick, then wind particles and sensor forces;
 // then the words turned into metres with the room's QuantRanges (section 5).
+// Payload version 1 lists every kite; version 2 (protocol 2) lists ids as gaps, keeps the
+// baseline's kites it does not list, removes with kind 3, and may send far kites coarse.
 
-/** Payload format version this decoder reads. */
-const PAYLOAD_VERSION = 1;
+/** Payload format versions this decoder reads. */
+const PAYLOAD_VERSIONS = [1, 2];
+/** Words of a coarse (far) kite: pose, line length, tension, hand, line end. */
+const COARSE_WORDS = 15;
 /** Decoded baselines kept by tick, as the protocol asks of a client. */
 const KEEP_BASELINES = 64;
 
@@ -57,17 +61,31 @@ class Reader {
 export function decodeWords(bytes, baseline) {
   const r = new Reader(bytes);
   const version = r.u8();
-  if (version !== PAYLOAD_VERSION) throw new PayloadError(`payload version ${version}, expected ${PAYLOAD_VERSION}`);
+  if (!PAYLOAD_VERSIONS.includes(version)) throw new PayloadError(`payload version ${version}, expected 1 or 2`);
+  const v2 = version === 2;
   const flags = r.u8();
   const delta = (flags & 1) !== 0;
   if (delta && !baseline) throw new PayloadError('delta payload without its baseline');
   const base = new Map(delta ? baseline.kites.map((k) => [k.id, k]) : []);
 
   const kites = [];
+  const kept = v2 && delta ? baseline.kites : [];
+  let nextKept = 0;
+  let prevId = -1;
   const kiteCount = r.count(2);
   for (let i = 0; i < kiteCount; i++) {
-    const id = r.uvarint();
+    const raw = r.uvarint();
+    const id = v2 && prevId >= 0 ? prevId + raw : raw;
+    if (id <= prevId) throw new PayloadError(`kite ids not ascending at kite ${id}`);
+    prevId = id;
+    // Version 2: the baseline's kites before this id that are not listed stay as they were.
+    while (nextKept < kept.length && kept[nextKept].id < id) kites.push(kept[nextKept++]);
+    if (nextKept < kept.length && kept[nextKept].id === id) nextKept++;
     const kind = r.u8();
+    if (v2 && kind === 3) {
+      if (!base.has(id)) throw new PayloadError(`kite ${id} removed but not in the baseline`);
+      continue;
+    }
     if (kind === 0) {
       const tails = r.uvarint();
       const n = r.count(1);
@@ -93,6 +111,7 @@ export function decodeWords(bytes, baseline) {
       throw new PayloadError(`kite ${id}: unknown record kind ${kind}`);
     }
   }
+  while (nextKept < kept.length) kites.push(kept[nextKept++]);
 
   const particles = [];
   let prev = [0, 0, 0];
@@ -124,7 +143,9 @@ export function dequantize(q, ranges) {
   for (const k of q.kites) {
     const w = k.words;
     const expected = 15 + 3 * (L - 2) + 3 * T * k.tails;
-    if (w.length !== expected) {
+    // A coarse kite: straight line from hand to line end, no tail points.
+    const coarse = w.length === COARSE_WORDS && expected !== COARSE_WORDS;
+    if (w.length !== expected && !coarse) {
       throw new PayloadError(`kite ${k.id}: ${w.length} words, expected ${expected} for ${k.tails} tails`);
     }
     const position = at(w, 0);
@@ -133,12 +154,12 @@ export function dequantize(q, ranges) {
     const line = [hand];
     for (let j = 1; j <= L - 2; j++) {
       const o = 15 + 3 * (j - 1);
-      line.push([0, 1, 2].map((a) => hand[a] + ((end[a] - hand[a]) * j) / (L - 1) + w[o + a] * pt));
+      line.push([0, 1, 2].map((a) => hand[a] + ((end[a] - hand[a]) * j) / (L - 1) + (coarse ? 0 : w[o + a] * pt)));
     }
     line.push(end);
     const tails = [];
     let o = 15 + 3 * (L - 2);
-    for (let t = 0; t < k.tails; t++) {
+    for (let t = 0; t < (coarse ? 0 : k.tails); t++) {
       const pts = [];
       let prev = position;
       for (let j = 0; j < T; j++, o += 3) {
@@ -156,6 +177,7 @@ export function dequantize(q, ranges) {
       hand,
       line,
       tails,
+      coarse,
     });
   }
   const pstep = ranges.particle_step_m;
