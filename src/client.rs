@@ -158,7 +158,7 @@ impl Client {
             self.bytes_received += bytes.len() as u64;
             let msg = codec::decode_server(&bytes).context("server message does not decode")?;
             return Ok(match msg {
-                ServerMsg::Snapshot(s) => match self.decoder.apply(&s) {
+                ServerMsg::Snapshot(s) => match self.decoder.accept(&s) {
                     Ok(_) => {
                         self.pending_ack = Some(self.pending_ack.map_or(s.tick, |t| t.max(s.tick)));
                         Incoming::Snapshot {

@@ -5,7 +5,9 @@
 //!
 //! The terminal client, the bots and the server tests all decode through [`SnapshotDecoder`].
 
+use std::cell::OnceCell;
 use std::collections::{HashMap, VecDeque};
+use std::sync::Arc;
 
 use crate::delta::{self, DeltaError};
 use crate::msg::{Event, KiteInfo, Snapshot, Welcome};
@@ -32,8 +34,10 @@ pub enum SnapshotError {
 pub struct SnapshotDecoder {
     welcome: Welcome,
     /// (tick, state), oldest first; at most [`BASELINES_KEPT`].
-    baselines: VecDeque<(Tick, QuantState)>,
-    latest: Option<(Tick, WorldState)>,
+    baselines: VecDeque<(Tick, Arc<QuantState>)>,
+    /// The newest state decoded, turned into metres only when asked for ([`Self::latest`]):
+    /// a load-test client that only counts snapshots never pays for it.
+    latest: Option<(Tick, Arc<QuantState>, OnceCell<WorldState>)>,
     /// Static description of every kite known, from the welcome and `kite_added` events.
     kites: HashMap<KiteId, KiteInfo>,
 }
@@ -63,6 +67,13 @@ impl SnapshotDecoder {
     /// `snap.tick`. Over one connection snapshot ticks only grow, so the state returned is
     /// `snap`'s own.
     pub fn apply(&mut self, snap: &Snapshot) -> Result<&WorldState, SnapshotError> {
+        self.accept(snap)?;
+        Ok(self.latest().expect("just decoded").1)
+    }
+
+    /// [`Self::apply`] without turning the state into metres (done on [`Self::latest`]):
+    /// returns the snapshot's tick.
+    pub fn accept(&mut self, snap: &Snapshot) -> Result<Tick, SnapshotError> {
         let baseline = if snap.keyframe {
             None
         } else {
@@ -72,21 +83,21 @@ impl SnapshotDecoder {
                 .rev()
                 .find(|(t, _)| *t == snap.baseline);
             Some(
-                &found
+                found
                     .ok_or(SnapshotError::UnknownBaseline(snap.baseline))?
-                    .1,
+                    .1
+                    .as_ref(),
             )
         };
-        let q = delta::decode(&snap.payload, baseline).map_err(SnapshotError::Payload)?;
-        let world = q.dequantize(&self.welcome.room.ranges);
+        let q = Arc::new(delta::decode(&snap.payload, baseline).map_err(SnapshotError::Payload)?);
         if self.baselines.len() == BASELINES_KEPT {
             self.baselines.pop_front();
         }
-        self.baselines.push_back((snap.tick, q));
-        if self.latest.as_ref().is_none_or(|(t, _)| *t < snap.tick) {
-            self.latest = Some((snap.tick, world));
+        self.baselines.push_back((snap.tick, q.clone()));
+        if self.latest.as_ref().is_none_or(|(t, _, _)| *t < snap.tick) {
+            self.latest = Some((snap.tick, q, OnceCell::new()));
         }
-        Ok(&self.latest.as_ref().expect("just set").1)
+        Ok(snap.tick)
     }
 
     /// Keeps the kite descriptions up to date (`kite_added`, `kite_removed`).
@@ -106,7 +117,15 @@ impl SnapshotDecoder {
 
     /// Latest decoded state and its tick.
     pub fn latest(&self) -> Option<(Tick, &WorldState)> {
-        self.latest.as_ref().map(|(t, w)| (*t, w))
+        let ranges = &self.welcome.room.ranges;
+        self.latest
+            .as_ref()
+            .map(|(t, q, w)| (*t, w.get_or_init(|| q.dequantize(ranges))))
+    }
+
+    /// Number of kites in the latest state, without turning it into metres.
+    pub fn latest_kite_count(&self) -> Option<usize> {
+        self.latest.as_ref().map(|(_, q, _)| q.kites.len())
     }
 
     pub fn kite_info(&self, id: KiteId) -> Option<&KiteInfo> {

@@ -380,3 +380,56 @@ fn read_chain(r: &mut Reader, prev: &mut [i64; 3]) -> Result<[i32; 3], DeltaErro
     }
     Ok(p)
 }
+
+#[cfg(test)]
+mod v2_tests {
+    use super::*;
+
+    fn kite(id: u32, x: i32, n: usize) -> QuantKite {
+        QuantKite {
+            id,
+            tails: 2,
+            words: (0..n as i32).map(|i| i + x).collect(),
+        }
+    }
+
+    fn state(kites: Vec<QuantKite>) -> QuantState {
+        QuantState {
+            kites,
+            ..QuantState::default()
+        }
+    }
+
+    #[test]
+    fn v2_keeps_kites_not_listed_removes_with_kind_3_and_lists_only_changes() {
+        let base = state(vec![kite(3, 0, 15), kite(70, 0, 69), kite(900, 0, 15)]);
+        // 3 unchanged (not listed), 70 moved, 900 gone, 1000 new.
+        let target = state(vec![kite(3, 0, 15), kite(70, 5, 69), kite(1000, 1, 15)]);
+        let bytes = encode_state_v2(&target, Some(&base));
+        assert_eq!(bytes[0], PAYLOAD_VERSION_2);
+        assert_eq!(bytes[2], 3, "three records: 70 changed, 900 removed, 1000 full");
+        assert_eq!(decode(&bytes, Some(&base)).unwrap(), target);
+        // Kept: a payload listing nothing leaves the baseline as it was.
+        let same = encode_state_v2(&base, Some(&base));
+        assert_eq!(same, [2, 1, 0, 0, 0]);
+        assert_eq!(decode(&same, Some(&base)).unwrap(), base);
+        // A keyframe lists every kite full, whatever the baseline was.
+        assert_eq!(decode(&encode_state_v2(&target, None), None).unwrap(), target);
+    }
+
+    #[test]
+    fn v2_refuses_a_repeated_id_and_removing_what_the_baseline_lacks() {
+        let base = state(vec![kite(3, 0, 15)]);
+        // id 3 removed, then a gap of 0 (id 3 again).
+        let repeated = [2, 1, 2, 3, KIND_REMOVED, 0, KIND_UNCHANGED, 0, 0];
+        assert!(matches!(
+            decode(&repeated, Some(&base)),
+            Err(DeltaError::KiteOrder(3))
+        ));
+        let missing = [2, 1, 1, 4, KIND_REMOVED, 0, 0];
+        assert_eq!(
+            decode(&missing, Some(&base)),
+            Err(DeltaError::NotInBaseline(4))
+        );
+    }
+}

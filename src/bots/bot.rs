@@ -105,8 +105,8 @@ pub async fn run(
                                 let _ = stats.interval_us.record(us.max(1));
                             }
                             last_snapshot = Some(now);
-                            if let Some((_, state)) = client.decoder.latest() {
-                                stats.kites_max = stats.kites_max.max(state.kites.len());
+                            if let Some(n) = client.decoder.latest_kite_count() {
+                                stats.kites_max = stats.kites_max.max(n);
                             }
                         }
                         while pending.front().is_some_and(|(seq, _)| *seq <= ack_input) {
