@@ -407,14 +407,20 @@ mod v2_tests {
         let target = state(vec![kite(3, 0, 15), kite(70, 5, 69), kite(1000, 1, 15)]);
         let bytes = encode_state_v2(&target, Some(&base));
         assert_eq!(bytes[0], PAYLOAD_VERSION_2);
-        assert_eq!(bytes[2], 3, "three records: 70 changed, 900 removed, 1000 full");
+        assert_eq!(
+            bytes[2], 3,
+            "three records: 70 changed, 900 removed, 1000 full"
+        );
         assert_eq!(decode(&bytes, Some(&base)).unwrap(), target);
         // Kept: a payload listing nothing leaves the baseline as it was.
         let same = encode_state_v2(&base, Some(&base));
         assert_eq!(same, [2, 1, 0, 0, 0]);
         assert_eq!(decode(&same, Some(&base)).unwrap(), base);
         // A keyframe lists every kite full, whatever the baseline was.
-        assert_eq!(decode(&encode_state_v2(&target, None), None).unwrap(), target);
+        assert_eq!(
+            decode(&encode_state_v2(&target, None), None).unwrap(),
+            target
+        );
     }
 
     #[test]

@@ -296,7 +296,7 @@ fn refresh(
             detail[i] = true;
         }
         // New kites at once; every kite on its floor slot.
-        if held[i].is_none() || (n + k.id as u64) % cfg.floor_every.max(1) == 0 {
+        if held[i].is_none() || (n + k.id as u64).is_multiple_of(cfg.floor_every.max(1)) {
             refresh[i] = true;
         }
         // Nearer kites gain priority faster: 1 at the centre, 1/2 at 25 m, 1/5 at 100 m.

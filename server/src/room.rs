@@ -701,13 +701,16 @@ fn room_centre(kites: &TickKites) -> Vec3 {
     kites.positions.iter().copied().sum::<Vec3>() / kites.positions.len() as f32
 }
 
+/// A client's baseline: the (group, tick) state last queued to it; none: a keyframe.
+type Baseline = Option<(GroupId, Tick)>;
+
 /// The snapshot messages of one tick: one payload per (baseline, group), one message per
 /// (baseline, group, input echo), each encoded once and shared by every client that needs it.
 struct SnapshotCache<'a> {
     wind_particles: &'a [[i32; 3]],
     sensor_forces: &'a [([i32; 3], [i32; 3])],
-    payloads: HashMap<(Option<(GroupId, Tick)>, GroupId), Bytes>,
-    frames: HashMap<(Option<(GroupId, Tick)>, GroupId, u32), Bytes>,
+    payloads: HashMap<(Baseline, GroupId), Bytes>,
+    frames: HashMap<(Baseline, GroupId, u32), Bytes>,
 }
 
 impl SnapshotCache<'_> {
