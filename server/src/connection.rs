@@ -16,9 +16,9 @@ use std::time::Duration;
 use axum::extract::ws::{CloseFrame, Message, WebSocket};
 use bytes::Bytes;
 use kitefest_protocol::codec::{decode_client, encode_server, DecodeError};
-use kitefest_protocol::msg::{ClientMsg, ErrorCode, Input, Role, ServerMsg};
+use kitefest_protocol::msg::{ClientMsg, ErrorCode, Input, Role, ServerMsg, View};
 use kitefest_protocol::quant::QuantRanges;
-use kitefest_protocol::PROTOCOL_VERSION;
+use kitefest_protocol::{OLDEST_PROTOCOL_VERSION, PROTOCOL_VERSION};
 use tokio::sync::{mpsc, oneshot, watch};
 use tokio::time::{timeout, Instant};
 
@@ -200,10 +200,13 @@ pub fn decode_frame(bytes: &[u8]) -> Result<ClientMsg, (ErrorCode, String)> {
 
 /// What a hello asks for that no room needs to judge: the protocol version and a room name.
 pub fn check_hello(version: u16, room: &str, rooms: &[String]) -> Result<(), (ErrorCode, String)> {
-    if version != PROTOCOL_VERSION {
+    if !(OLDEST_PROTOCOL_VERSION..=PROTOCOL_VERSION).contains(&version) {
         return Err((
             ErrorCode::VersionMismatch,
-            format!("client speaks protocol {version}, this server {PROTOCOL_VERSION}"),
+            format!(
+                "client speaks protocol {version}, this server {OLDEST_PROTOCOL_VERSION} to \
+                 {PROTOCOL_VERSION}"
+            ),
         ));
     }
     if room.is_empty() {
@@ -221,6 +224,8 @@ pub enum Action {
     /// An input for the room (checked and clamped).
     Input(Input),
     Ack(kitefest_protocol::Tick),
+    /// The camera of a version-2 client (finite numbers).
+    View(View),
     /// A pong to send back.
     Pong(u64),
     /// Nothing (a spectator's input).
@@ -232,6 +237,7 @@ pub enum Action {
 pub fn on_message(
     msg: ClientMsg,
     role: Role,
+    version: u16,
     ranges: &QuantRanges,
 ) -> Result<Action, (ErrorCode, String)> {
     Ok(match msg {
@@ -242,6 +248,28 @@ pub fn on_message(
             Action::Input(check_input(input, ranges).map_err(|why| (ErrorCode::Malformed, why))?)
         }
         ClientMsg::Ack { tick } => Action::Ack(tick),
+        // The camera of a version-2 client; version 1 has no such message.
+        ClientMsg::View(_) if version < 2 => {
+            return Err((
+                ErrorCode::Malformed,
+                "`view` is a protocol version 2 message; the hello named version 1".into(),
+            ))
+        }
+        ClientMsg::View(view) => {
+            let finite = view
+                .eye
+                .iter()
+                .chain(&view.target)
+                .chain([&view.fov_deg])
+                .all(|c| c.is_finite());
+            if !finite {
+                return Err((
+                    ErrorCode::Malformed,
+                    "`view` with a non-finite number".into(),
+                ));
+            }
+            Action::View(view)
+        }
         ClientMsg::Ping { nonce } => Action::Pong(nonce),
     })
 }
@@ -387,6 +415,7 @@ async fn run(conn: &mut Conn, ctx: &ConnContext, peer: IpAddr) -> Result<Ended, 
         let (reply_tx, reply) = oneshot::channel();
         let req = JoinRequest {
             player_id: player,
+            version,
             name: name.clone(),
             role,
             passcode: passcode.clone(),
@@ -470,6 +499,8 @@ async fn joined(
     let (room, player, role) = (*room, *player, *role);
     let write_stall = conn.limits.write_stall;
     let idle_timeout = conn.limits.idle_timeout;
+    // The protocol version this client speaks (the welcome answers in the hello's).
+    let version = welcome.version;
     if conn.send_msg(&ServerMsg::Welcome(welcome)).await.is_err() {
         return Ok(Ended::Aborted);
     }
@@ -516,9 +547,10 @@ async fn joined(
                     Inbound::Control => continue,
                     Inbound::Msg(msg) => msg,
                 };
-                match on_message(msg, role, ranges).map_err(|(c, m)| close(c, m))? {
+                match on_message(msg, role, version, ranges).map_err(|(c, m)| close(c, m))? {
                     Action::Input(input) => send_cmd(room, RoomCmd::Input { player, input }).await?,
                     Action::Ack(tick) => send_cmd(room, RoomCmd::Ack { player, tick }).await?,
+                    Action::View(view) => send_cmd(room, RoomCmd::View { player, view }).await?,
                     Action::Pong(nonce) => {
                         if conn.send_msg(&ServerMsg::Pong { nonce }).await.is_err() {
                             return Ok(Ended::Aborted);

@@ -22,6 +22,7 @@ pub mod connection;
 pub mod edge_io;
 pub mod experiments;
 pub mod http;
+pub mod interest;
 pub mod metrics;
 pub mod rate_limit;
 pub mod room;
@@ -31,6 +32,8 @@ pub mod session_fuzz;
 pub mod sim;
 pub mod snapshot_codec;
 
+#[cfg(test)]
+mod interest_tests;
 #[cfg(test)]
 mod room_tests;
 #[cfg(test)]

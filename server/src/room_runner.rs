@@ -70,6 +70,10 @@ pub enum RoomCmd {
         player: PlayerId,
         tick: Tick,
     },
+    View {
+        player: PlayerId,
+        view: kitefest_protocol::msg::View,
+    },
     /// The client said goodbye (a close frame with code 1000 or none): it leaves at once.
     Leave {
         player: PlayerId,
@@ -225,7 +229,7 @@ fn room_loop(
 }
 
 /// CPU time this thread has used (zero where the clock is not available).
-fn thread_cpu_time() -> Duration {
+pub(crate) fn thread_cpu_time() -> Duration {
     #[cfg(unix)]
     {
         let mut ts = libc::timespec {
@@ -255,6 +259,7 @@ fn drain_commands(room: &mut RoomCore<ChannelLink>, rx: &mut mpsc::Receiver<Room
             }
             RoomCmd::Input { player, input } => room.input(player, input),
             RoomCmd::Ack { player, tick } => room.ack(player, tick),
+            RoomCmd::View { player, view } => room.view(player, view),
             RoomCmd::Leave { player } => room.leave(player),
             RoomCmd::Disconnect { player } => room.disconnect(player),
         }

@@ -1,5 +1,6 @@
 //! A seeded, structured fuzzer of whole sessions: connections open, say hello (or not), send
-//! inputs, acks, pings, second hellos, resume tokens good and bad, bytes that are no message
+//! inputs, acks, pings, views (version 2; from version 1 they are malformed), second hellos,
+//! resume tokens good and bad, bytes that are no message
 //! and messages too large, read their queues or stop reading, abort, close and resume, while
 //! the room ticks. Each frame goes through the connection's own handling
 //! ([`decode_frame`], [`check_hello`], [`on_message`]) into a [`RoomCore`], as in
@@ -22,8 +23,8 @@ use std::time::Duration;
 use bytes::Bytes;
 use kitefest_protocol::client_state::SnapshotDecoder;
 use kitefest_protocol::codec::{decode_server, encode_client, MAX_CLIENT_MSG_BYTES};
-use kitefest_protocol::msg::{ClientMsg, ErrorCode, Input, Role, ServerMsg};
-use kitefest_protocol::PROTOCOL_VERSION;
+use kitefest_protocol::msg::{ClientMsg, ErrorCode, Input, Role, ServerMsg, View};
+use kitefest_protocol::{OLDEST_PROTOCOL_VERSION, PROTOCOL_VERSION};
 
 use crate::config::Limits;
 use crate::connection::{check_hello, decode_frame, on_message, Action};
@@ -217,13 +218,14 @@ fn frame(rng: &mut Rng, tokens: &[String], tick: u64, first: bool) -> Vec<u8> {
     // A first frame is mostly a hello, later ones mostly not.
     let kind = match first && rng.chance(0.85) {
         true => 0,
-        false => 1 + rng.below(24),
+        false => 1 + rng.below(26),
     };
     let msg = match kind {
         0 | 1 => ClientMsg::Hello {
             version: match rng.below(12) {
                 0 => rng.next() as u16,
                 1 => PROTOCOL_VERSION.wrapping_add(1),
+                2..=4 => OLDEST_PROTOCOL_VERSION,
                 _ => PROTOCOL_VERSION,
             },
             name: rng.string(48),
@@ -260,6 +262,11 @@ fn frame(rng: &mut Rng, tokens: &[String], tick: u64, first: bool) -> Vec<u8> {
                 _ => tick.saturating_sub(rng.below(80)),
             },
         },
+        21 | 22 => ClientMsg::View(View {
+            eye: rng.vec3().unwrap_or([0.0; 3]),
+            target: rng.vec3().unwrap_or([0.0; 3]),
+            fov_deg: rng.number(),
+        }),
         _ => ClientMsg::Ping { nonce: rng.next() },
     };
     let mut bytes = encode_client(&msg);
@@ -497,6 +504,7 @@ fn handle(
             let welcome = room
                 .join(JoinRequest {
                     player_id: c.id,
+                    version,
                     name,
                     role,
                     passcode,
@@ -521,8 +529,10 @@ fn handle(
             Ok(())
         }
         ConnState::Joined { role, decoder } => {
-            match on_message(msg, *role, &decoder.welcome().room.ranges).map_err(|(c, _)| c)? {
+            let (version, ranges) = (decoder.welcome().version, &decoder.welcome().room.ranges);
+            match on_message(msg, *role, version, ranges).map_err(|(c, _)| c)? {
                 Action::Input(input) => room.input(c.id, input),
+                Action::View(view) => room.view(c.id, view),
                 Action::Ack(tick) => {
                     c.lied |= !c.decoded.contains(&tick);
                     room.ack(c.id, tick)

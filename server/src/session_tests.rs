@@ -46,6 +46,7 @@ fn join(
 ) -> Welcome {
     r.join(JoinRequest {
         player_id: conn,
+        version: kitefest_protocol::PROTOCOL_VERSION,
         name: name.into(),
         role,
         passcode: None,
