@@ -92,6 +92,7 @@ impl Client {
             passcode: p.passcode.clone(),
             role: p.role,
             resume_token: p.resume_token.clone(),
+            color: None,
         };
         ws.send(Message::binary(codec::encode_client(&hello)))
             .await?;

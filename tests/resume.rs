@@ -26,6 +26,7 @@ fn named_hello(name: &str, token: Option<String>) -> ClientMsg {
             passcode,
             role,
             resume_token: token,
+            color: None,
         },
         _ => unreachable!(),
     }
@@ -271,8 +272,7 @@ async fn a_goodbye_is_not_held_and_names_are_unique() {
                 .iter()
                 .any(|e| matches!(e, Event::PilotStatus { kite_id, .. } if *kite_id == k2));
             events
-                .iter()
-                .any(|e| *e == Event::KiteRemoved { kite_id: k2 })
+                .contains(&Event::KiteRemoved { kite_id: k2 })
                 .then_some(())
         }
         _ => None,

@@ -166,6 +166,7 @@ mod tests {
                 sph_wind: false,
                 ranges: QuantRanges::default(),
                 rooms: vec![],
+                room_list: vec![],
             },
             resume_token: None,
             resume_grace_s: 30.0,

@@ -24,6 +24,7 @@ fn hello_without_passcode_from_python_decodes() {
             passcode: None,
             role: Role::Pilot,
             resume_token: None,
+            color: None
         }
     );
 }

@@ -22,6 +22,7 @@ fn corpus() -> (Vec<Vec<u8>>, QuantState) {
         passcode: Some("p".into()),
         role: Role::Spectator,
         resume_token: None,
+        color: None,
     }));
     msgs.push(encode_client(&ClientMsg::Input(Input {
         seq: 1,

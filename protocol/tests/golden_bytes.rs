@@ -76,6 +76,7 @@ fn hello() {
             passcode: None,
             role: Role::Pilot,
             resume_token: None,
+            color: None,
         },
         "86a474797065a568656c6c6fa776657273696f6e01a46e616d65a3616461a4726f6f6da8666573746976616ca870617373636f6465c0a4726f6c65a570696c6f74",
     );
@@ -131,6 +132,7 @@ fn welcome() {
                 sph_wind: false,
                 ranges: QuantRanges::default(),
                 rooms: vec!["festival".into()],
+                room_list: vec![],
             },
             resume_token: Some("00112233445566778899aabbccddeeff".into()),
             resume_grace_s: 30.0,

@@ -378,6 +378,7 @@ async fn run(conn: &mut Conn, ctx: &ConnContext, peer: IpAddr) -> Result<Ended, 
         passcode,
         role,
         resume_token,
+        color,
     } = hello
     else {
         return Err(close(
@@ -420,6 +421,7 @@ async fn run(conn: &mut Conn, ctx: &ConnContext, peer: IpAddr) -> Result<Ended, 
             role,
             passcode: passcode.clone(),
             resume_token: resume_token.clone(),
+            color: color.clone(),
             link: ChannelLink {
                 frames: frames_tx,
                 kick: Some(kick_tx),

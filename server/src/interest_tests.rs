@@ -88,6 +88,7 @@ fn festival_200() -> (RoomCore<Link>, Arc<RoomMetrics>) {
         snapshot_hz: 30.0,
         limits: Limits::default(),
         rooms: vec!["festival-200".into()],
+        room_list: Vec::new(),
         physics_threads: 1,
         close_when_idle: None,
     };
@@ -105,6 +106,7 @@ fn join(r: &mut RoomCore<Link>, id: u32, version: u16, role: Role) -> (Client, O
             role,
             passcode: None,
             resume_token: None,
+            color: None,
             link: c.link.clone(),
         })
         .expect("joined");

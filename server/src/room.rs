@@ -25,8 +25,8 @@ use glam::Vec3;
 use kitefest_protocol::codec::encode_server;
 use kitefest_protocol::delta;
 use kitefest_protocol::msg::{
-    ErrorCode, Event, Input, KiteInfo, PilotStatus, Role, RoomInfo, ServerMsg, Snapshot, View,
-    Welcome,
+    ErrorCode, Event, Input, KiteInfo, PilotStatus, Role, RoomInfo, RoomListing, ServerMsg,
+    Snapshot, View, Welcome,
 };
 use kitefest_protocol::quant::{QuantKite, QuantRanges};
 use kitefest_protocol::{KiteId, PlayerId, Tick};
@@ -81,6 +81,8 @@ pub struct RoomSetup {
     pub limits: Limits,
     /// Names of all rooms of the server, for the welcome's room picker.
     pub rooms: Vec<String>,
+    /// The same rooms with their descriptions and whether they run SPH wind, for the picker.
+    pub room_list: Vec<RoomListing>,
     /// Threads of the room's own rayon pool, the room thread being one of them (1: the step
     /// runs on the room thread alone); 0: the process-wide rayon pool.
     pub physics_threads: usize,
@@ -101,6 +103,8 @@ pub struct JoinRequest<L> {
     /// The resume token of a held or live session to take up; unknown, spent or expired:
     /// a new session, as without one.
     pub resume_token: Option<String>,
+    /// Colour asked for the pilot's kite (`#rrggbb`); used when valid, else one is assigned.
+    pub color: Option<String>,
     pub link: L,
 }
 
@@ -303,7 +307,10 @@ impl<L: ClientLink> RoomCore<L> {
                 }
                 Some(match self.setup.policy {
                     PilotPolicy::NewKite => {
-                        let color = free_color(&self.world, req.player_id as usize);
+                        let color = match req.color.as_deref() {
+                            Some(c) if kitefest_protocol::strict::valid_color(c) => c,
+                            _ => free_color(&self.world, req.player_id as usize),
+                        };
                         // A server kite about to give way: the pilot takes its hand and line.
                         let full = self.server_kites_full.saturating_sub(pilots + 1);
                         let retired = (self.server_kites.len() > full)
@@ -583,6 +590,15 @@ impl<L: ClientLink> RoomCore<L> {
         {
             c.view = Some(view);
         }
+    }
+
+    /// The protocol version and the view of the session of connection `conn` (tests).
+    #[cfg(test)]
+    pub(crate) fn session_view(&self, conn: PlayerId) -> Option<(u16, Option<View>)> {
+        self.clients
+            .iter()
+            .find(|c| c.conn == conn)
+            .map(|c| (c.version, c.view))
     }
 
     /// Interest groups in use (metrics and tests).
@@ -871,6 +887,7 @@ impl<L: ClientLink> RoomCore<L> {
             sph_wind: self.world.has_sph_wind(),
             ranges: self.ranges.clone(),
             rooms: self.setup.rooms.clone(),
+            room_list: self.setup.room_list.clone(),
         }
     }
 

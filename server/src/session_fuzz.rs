@@ -207,6 +207,7 @@ fn room_setup(rng: &mut Rng) -> RoomSetup {
         snapshot_hz: 30.0,
         limits,
         rooms: vec!["festival".into()],
+        room_list: Vec::new(),
         physics_threads: 1,
         close_when_idle: None,
     }
@@ -245,6 +246,11 @@ fn frame(rng: &mut Rng, tokens: &[String], tick: u64, first: bool) -> Vec<u8> {
                     Some(tokens[rng.below(tokens.len() as u64) as usize].clone())
                 }
                 2 => Some(rng.string(40)),
+                _ => None,
+            },
+            color: match rng.below(4) {
+                0 => Some(format!("#{:06x}", rng.next() & 0xff_ffff)),
+                1 => Some(rng.string(8)),
                 _ => None,
             },
         },
@@ -493,6 +499,7 @@ fn handle(
                 passcode,
                 role,
                 resume_token,
+                color,
             } = msg
             else {
                 return Err(ErrorCode::Protocol);
@@ -509,6 +516,7 @@ fn handle(
                     role,
                     passcode,
                     resume_token,
+                    color,
                     link: c.link.clone(),
                 })
                 .map_err(|r| r.code)?;

@@ -4,8 +4,10 @@
 use std::sync::Arc;
 use std::time::Duration;
 
+use kitefest_protocol::client_state::SnapshotDecoder;
 use kitefest_protocol::codec::decode_server;
-use kitefest_protocol::msg::{Event, Input, PilotStatus, Role, ServerMsg, Welcome};
+use kitefest_protocol::msg::{Event, Input, PilotStatus, Role, ServerMsg, View, Welcome};
+use kitefest_protocol::{OLDEST_PROTOCOL_VERSION, PROTOCOL_VERSION};
 
 use crate::config::Limits;
 use crate::metrics::RoomMetrics;
@@ -29,6 +31,7 @@ fn room(server_kites: usize) -> (RoomCore<MemLink>, Arc<RoomMetrics>) {
             ..Limits::default()
         },
         rooms: vec!["festival".into()],
+        room_list: Vec::new(),
         physics_threads: 1,
         close_when_idle: None,
     };
@@ -44,13 +47,26 @@ fn join(
     token: Option<String>,
     link: &MemLink,
 ) -> Welcome {
+    join_v(r, conn, PROTOCOL_VERSION, name, role, token, link)
+}
+
+fn join_v(
+    r: &mut RoomCore<MemLink>,
+    conn: u32,
+    version: u16,
+    name: &str,
+    role: Role,
+    token: Option<String>,
+    link: &MemLink,
+) -> Welcome {
     r.join(JoinRequest {
         player_id: conn,
-        version: kitefest_protocol::PROTOCOL_VERSION,
+        version,
         name: name.into(),
         role,
         passcode: None,
         resume_token: token,
+        color: None,
         link: link.clone(),
     })
     .expect("joined")
@@ -107,11 +123,10 @@ fn a_dropped_pilot_is_held_on_its_last_input_and_resumed_by_its_token() {
         (held - at_drop - 2.0 * 15.0 / 60.0).abs() < 0.05,
         "held {held}, at the drop {at_drop}"
     );
-    assert!(events(&other).iter().any(|e| *e
-        == Event::PilotStatus {
-            kite_id: kite,
-            status: PilotStatus::Reconnecting
-        }));
+    assert!(events(&other).contains(&Event::PilotStatus {
+        kite_id: kite,
+        status: PilotStatus::Reconnecting
+    }));
     assert_eq!((m.sessions_held.get(), m.clients.get()), (1, 1));
     // Resumed on a new connection: same player, kite, name; a fresh token.
     let again = MemLink::new(1000);
@@ -129,11 +144,10 @@ fn a_dropped_pilot_is_held_on_its_last_input_and_resumed_by_its_token() {
     );
     assert_ne!(w2.resume_token.as_deref(), Some(token.as_str()));
     r.tick();
-    assert!(events(&other).iter().any(|e| *e
-        == Event::PilotStatus {
-            kite_id: kite,
-            status: PilotStatus::Flying
-        }));
+    assert!(events(&other).contains(&Event::PilotStatus {
+        kite_id: kite,
+        status: PilotStatus::Flying
+    }));
     assert_eq!(
         (
             m.sessions_held.get(),
@@ -274,4 +288,103 @@ fn names_are_unique_in_a_room() {
     assert!(events(&l)
         .iter()
         .any(|e| matches!(e, Event::Joined { player_id: 2, name } if name == "ada 2")));
+}
+
+/// The snapshots of `link`, in order.
+fn snapshots(link: &MemLink) -> Vec<kitefest_protocol::msg::Snapshot> {
+    link.take()
+        .iter()
+        .filter_map(|f| match decode_server(f).ok()? {
+            ServerMsg::Snapshot(s) => Some(s),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn a_resumed_session_keeps_its_view_and_speaks_the_version_of_its_new_hello() {
+    let (mut r, _) = room(3);
+    let ada = MemLink::new(1000);
+    let w = join(&mut r, 1, "ada", Role::Pilot, None, &ada);
+    assert_eq!(w.version, PROTOCOL_VERSION);
+    let view = View {
+        eye: [-40.0, 12.0, 30.0],
+        target: [0.0, 15.0, 0.0],
+        fov_deg: 60.0,
+    };
+    r.view(1, view);
+    for _ in 0..4 {
+        r.tick();
+    }
+    assert!(!snapshots(&ada).is_empty(), "snapshots before the drop");
+    r.disconnect(1);
+    // A view from the dropped connection is no longer its session's.
+    r.view(
+        1,
+        View {
+            fov_deg: 10.0,
+            ..view
+        },
+    );
+    r.tick();
+    r.tick();
+    assert!(
+        snapshots(&ada).is_empty(),
+        "a held session is sent no snapshot"
+    );
+    // Resumed in version 2: the view is kept, the stream starts again from a keyframe that a
+    // fresh decoder (the new connection's) decodes.
+    let again = MemLink::new(1000);
+    let w2 = join(
+        &mut r,
+        2,
+        "ada",
+        Role::Pilot,
+        w.resume_token.clone(),
+        &again,
+    );
+    assert_eq!((w2.version, w2.kite_id), (PROTOCOL_VERSION, w.kite_id));
+    assert_eq!(r.session_view(2), Some((PROTOCOL_VERSION, Some(view))));
+    let mut decoder = SnapshotDecoder::new(w2.clone());
+    for _ in 0..6 {
+        r.tick();
+    }
+    let snaps = snapshots(&again);
+    assert!(snaps.len() >= 2, "snapshots after the resume");
+    assert!(
+        snaps[0].keyframe,
+        "the new connection starts from a keyframe"
+    );
+    for s in &snaps {
+        decoder
+            .accept(s)
+            .expect("every snapshot decodes on the new connection");
+    }
+    // Resumed again by a version-1 hello: the stream is in version 1, without the view
+    // (a version-1 client has none).
+    r.disconnect(2);
+    let v1 = MemLink::new(1000);
+    let w3 = join_v(
+        &mut r,
+        3,
+        OLDEST_PROTOCOL_VERSION,
+        "ada",
+        Role::Pilot,
+        w2.resume_token.clone(),
+        &v1,
+    );
+    assert_eq!(
+        (w3.version, w3.kite_id),
+        (OLDEST_PROTOCOL_VERSION, w.kite_id)
+    );
+    assert_eq!(r.session_view(3), Some((OLDEST_PROTOCOL_VERSION, None)));
+    let mut decoder = SnapshotDecoder::new(w3);
+    r.tick();
+    r.tick();
+    let snaps = snapshots(&v1);
+    assert!(!snaps.is_empty() && snaps[0].keyframe);
+    for s in &snaps {
+        decoder.accept(s).expect("version-1 snapshots decode");
+        assert_eq!(s.payload[0], 1, "payload version 1");
+    }
 }

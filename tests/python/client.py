@@ -435,8 +435,8 @@ def resume(url, room):
     frame), resumes with the welcome's resume_token (docs/protocol.md, section 2.1) and checks
     that the kite, the player, the name and the line come back and that the watcher saw the
     pilot_status events."""
-    def hello(ws, name, role, token=None):
-        m = {"type": "hello", "version": 1, "name": name, "room": room, "passcode": None, "role": role}
+    def hello(ws, name, role, token=None, version=1):
+        m = {"type": "hello", "version": version, "name": name, "room": room, "passcode": None, "role": role}
         if token is not None:
             m["resume_token"] = token
         ws.send_binary(msgpack.packb(m, use_bin_type=True))
@@ -474,7 +474,11 @@ def resume(url, room):
     watcher = WebSocket(url)
     hello(watcher, "watcher", "spectator")
     pilot = WebSocket(url)
-    w = hello(pilot, "py", "pilot")
+    # The pilot speaks version 2 with a view; the resumed session answers in version 2 again.
+    w = hello(pilot, "py", "pilot", version=2)
+    check(w.get("version") == 2, f"the welcome answers in version 2: {w.get('version')}")
+    pilot.send_binary(msgpack.packb({"type": "view", "eye": [-20.0, 10.0, 0.0], "target": [10.0, 15.0, 0.0],
+                                     "fov_deg": 60.0}, use_bin_type=True))
     kite, token, rg = w["kite_id"], w["resume_token"], w["room"]["ranges"]
     check(isinstance(token, str) and len(token) == 32 and all(c in "0123456789abcdef" for c in token), f"token {token!r}")
     check(w["resume_grace_s"] > 0, "a grace period")
@@ -484,7 +488,8 @@ def resume(url, room):
     pilot.sock.close()
     dropped = wait_status(watcher, kite, "reconnecting")
     again = WebSocket(url)
-    w2 = hello(again, "another name", "pilot", token)
+    w2 = hello(again, "another name", "pilot", token, version=2)
+    check(w2.get("version") == 2, f"the resumed welcome answers in version 2: {w2.get('version')}")
     check(w2["kite_id"] == kite, f"resumed kite {w2['kite_id']}, had {kite}")
     check(w2["player_id"] == w["player_id"], "the same player")
     check(w2["name"] == w["name"], f"the same name: {w2['name']!r}")

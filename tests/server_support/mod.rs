@@ -139,6 +139,7 @@ pub fn hello(room: &str, role: Role, passcode: Option<&str>) -> ClientMsg {
         passcode: passcode.map(String::from),
         role,
         resume_token: None,
+        color: None,
     }
 }
 
@@ -149,6 +150,8 @@ pub async fn send(ws: &mut Ws, msg: &ClientMsg) {
 }
 
 /// What the server sent next.
+// A test helper's return value, short-lived: its `ServerMsg` (a welcome is large) stays unboxed.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug)]
 pub enum Got {
     Msg(ServerMsg),
