@@ -348,10 +348,8 @@ fn page_draws_the_kite_in_its_colour_frames_the_festival_reels_by_buttons_and_fi
 }
 
 /// Names are made unique in a room by the server ("twin", "twin 2"), and the page shows the
-/// name it was given (welcome.name). Needs the server side of unique names (welcome.name);
-/// enable after merging it.
+/// name it was given (welcome.name).
 #[test]
-#[ignore = "needs the server's unique names (welcome.name); enable after merging that change"]
 fn a_second_tab_with_the_same_name_gets_a_unique_name() {
     let out_dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"));
     let (_server, url) = start_server();
