@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use crossterm::event::{self, Event as TermEvent, KeyCode, KeyEventKind, KeyModifiers};
 use crossterm::{cursor, execute, queue, style, terminal};
-use kitefest_protocol::msg::{Input, Role};
+use kitefest_protocol::msg::{ErrorCode, Input, Role};
 use kitefest_protocol::quant::KiteState;
 use tokio::sync::mpsc;
 
@@ -55,10 +55,11 @@ pub fn run(a: FlyArgs) -> anyhow::Result<()> {
             name: a.name.clone(),
             role: Role::Pilot,
             passcode: a.passcode.clone(),
+            resume_token: None,
         };
         let client = Client::join(&params).await?;
         let _term = TerminalGuard::enter()?;
-        fly(client).await
+        fly(client, &params).await
     })
 }
 
@@ -202,7 +203,17 @@ impl EventLog {
     }
 }
 
-async fn fly(mut client: Client) -> anyhow::Result<()> {
+/// Whether a connection that ended so is worth resuming: it dropped, or the server gave up on
+/// a slow reader; not when the server refused what this client sent or shut down.
+fn resumable(end: &Incoming) -> bool {
+    match end {
+        Incoming::Closed(_) => true,
+        Incoming::Error { code, .. } => *code == ErrorCode::TooSlow,
+        _ => false,
+    }
+}
+
+async fn fly(mut client: Client, params: &JoinParams) -> anyhow::Result<()> {
     let mut keys = spawn_key_reader();
     let mut controls = Controls::default();
     let mut view = View::default();
@@ -248,7 +259,7 @@ async fn fly(mut client: Client) -> anyhow::Result<()> {
                 draw(&client, &mut view)?;
             }
             // The next server message.
-            msg = client.recv() => match msg? {
+            msg = client.recv() => match msg.unwrap_or_else(|e| Incoming::Closed(format!("{e:#}"))) {
                 Incoming::Snapshot { .. } => view.snapshots += 1,
                 Incoming::Pong { rtt } => view.rtt = Some(rtt),
                 Incoming::BadSnapshot { error, .. } => view.last_error = Some(error.to_string()),
@@ -257,6 +268,20 @@ async fn fly(mut client: Client) -> anyhow::Result<()> {
                     for e in &ev {
                         view.events.push(now, describe_event(e));
                     }
+                }
+                end if resumable(&end) && client.welcome().resume_token.is_some() => {
+                    // The connection dropped: take the session up again with its token.
+                    view.last_error = Some(format!("connection lost ({end:?}), resuming"));
+                    draw(&client, &mut view)?;
+                    let kite = client.welcome().kite_id;
+                    let welcome = client.welcome().clone();
+                    client = Client::resume(&welcome, params).await?;
+                    let said = if client.welcome().kite_id == kite {
+                        "resumed: same kite"
+                    } else {
+                        "the grace period had run out: a new kite"
+                    };
+                    view.events.push(Instant::now(), said.into());
                 }
                 Incoming::Error { code, message } => {
                     anyhow::bail!("the server refused: {code:?}: {message}")
@@ -277,6 +302,7 @@ fn describe_event(e: &kitefest_protocol::msg::Event) -> String {
         Event::KiteAdded { kite } => format!("kite {} ({}) launched", kite.id, kite.name),
         Event::KiteRemoved { kite_id } => format!("kite {kite_id} landed"),
         Event::KiteReset { kite_id, reason } => format!("kite {kite_id} reset: {reason}"),
+        Event::PilotStatus { kite_id, status } => format!("kite {kite_id}: {status:?}"),
     }
 }
 

@@ -22,7 +22,8 @@ pub enum Role {
 pub enum ClientMsg {
     /// First message of every connection; anything else first is an error.
     Hello {
-        /// Must equal [`crate::PROTOCOL_VERSION`].
+        /// [`crate::OLDEST_PROTOCOL_VERSION`] to [`crate::PROTOCOL_VERSION`]; the welcome
+        /// answers in the same version.
         version: u16,
         /// Shown above the pilot's kite; at most 32 characters.
         name: String,
@@ -32,6 +33,10 @@ pub enum ClientMsg {
         #[serde(default)]
         passcode: Option<String>,
         role: Role,
+        /// The `resume_token` of an earlier welcome: a pilot whose connection dropped gets its
+        /// kite, line and name back within the room's grace period. Nil or absent: a new session.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        resume_token: Option<String>,
         /// Colour the pilot asks for its kite, `#rrggbb` (kept by the browser across rejoins);
         /// the server uses it when valid (see [`crate::strict::valid_color`]), else assigns
         /// one. Nil or absent: none.
@@ -44,6 +49,18 @@ pub enum ClientMsg {
     Ack { tick: Tick },
     /// Round-trip probe; answered by [`ServerMsg::Pong`] with the same `nonce`.
     Ping { nonce: u64 },
+    /// Where the client's camera is (version 2 only; from a version-1 client it is malformed).
+    /// Sent when the camera moves, at most 10 per second: the server sends the kites near it
+    /// more often and in more detail.
+    View(View),
+}
+
+/// A client's camera: eye and the point it looks at, metres, and its vertical field of view.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct View {
+    pub eye: [f32; 3],
+    pub target: [f32; 3],
+    pub fov_deg: f32,
 }
 
 /// What a pilot does with the line: where the hand goes, how fast the line reels, a tug.
@@ -67,6 +84,10 @@ pub struct Input {
 }
 
 /// Server to client.
+// The welcome (room info, kites, room list) is much larger than the other variants; it is sent
+// once per session and a message lives only while it is encoded or decoded, so boxing it would
+// change every use for no gain.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum ServerMsg {
@@ -91,6 +112,16 @@ pub struct Welcome {
     pub tick_hz: f32,
     pub snapshot_hz: f32,
     pub room: RoomInfo,
+    /// Pilots only: 32 hex digits (128 random bits) to send as `hello.resume_token` after a
+    /// dropped connection; `None` for spectators.
+    #[serde(default)]
+    pub resume_token: Option<String>,
+    /// How long the room holds a dropped pilot's kite for a resume, seconds.
+    #[serde(default)]
+    pub resume_grace_s: f32,
+    /// The name this client has in the room, unique there (a second "ada" is "ada 2").
+    #[serde(default)]
+    pub name: String,
 }
 
 /// The static description of a room: what does not change from snapshot to snapshot.
@@ -170,6 +201,20 @@ pub enum Event {
         kite_id: KiteId,
         reason: String,
     },
+    /// A pilot's connection dropped (`reconnecting`: the kite holds its last input for the
+    /// grace period) or it came back (`flying`).
+    PilotStatus {
+        kite_id: KiteId,
+        status: PilotStatus,
+    },
+}
+
+/// What [`Event::PilotStatus`] says of a pilot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PilotStatus {
+    Reconnecting,
+    Flying,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

@@ -58,6 +58,7 @@ struct Fields {
     room: Option<Str>,
     passcode: Option<Option<Str>>,
     role: Option<Str>,
+    resume_token: Option<Option<Str>>,
     color: Option<Option<Str>>,
     seq: Option<u32>,
     hand_target: Option<Option<[f32; 3]>>,
@@ -66,6 +67,9 @@ struct Fields {
     tug: Option<Option<f32>>,
     tick: Option<u64>,
     nonce: Option<u64>,
+    eye: Option<[f32; 3]>,
+    target: Option<[f32; 3]>,
+    fov_deg: Option<f32>,
 }
 
 struct MsgVisitor;
@@ -101,6 +105,7 @@ impl<'de> Visitor<'de> for MsgVisitor {
                 "room" => put(m, &mut f.room, &key)?,
                 "passcode" => put(m, &mut f.passcode, &key)?,
                 "role" => put(m, &mut f.role, &key)?,
+                "resume_token" => put(m, &mut f.resume_token, &key)?,
                 "color" => put(m, &mut f.color, &key)?,
                 "seq" => put(m, &mut f.seq, &key)?,
                 "hand_target" => put(m, &mut f.hand_target, &key)?,
@@ -109,6 +114,9 @@ impl<'de> Visitor<'de> for MsgVisitor {
                 "tug" => put(m, &mut f.tug, &key)?,
                 "tick" => put(m, &mut f.tick, &key)?,
                 "nonce" => put(m, &mut f.nonce, &key)?,
+                "eye" => put(m, &mut f.eye, &key)?,
+                "target" => put(m, &mut f.target, &key)?,
+                "fov_deg" => put(m, &mut f.fov_deg, &key)?,
                 _ => {
                     map.next_value::<IgnoredAny>()?;
                 }
@@ -133,6 +141,7 @@ impl Fields {
                 room: need(self.room, "room", k)?.0,
                 passcode: self.passcode.flatten().map(|s| s.0),
                 role: role(need(self.role, "role", k)?)?,
+                resume_token: self.resume_token.flatten().map(|s| s.0),
                 // A colour the server cannot use is no reason to refuse the pilot: it gets an
                 // assigned one, as without the key.
                 color: self.color.flatten().map(|s| s.0).filter(|c| valid_color(c)),
@@ -150,6 +159,11 @@ impl Fields {
             "ping" => ClientMsg::Ping {
                 nonce: need(self.nonce, "nonce", k)?,
             },
+            "view" => ClientMsg::View(crate::msg::View {
+                eye: need(self.eye, "eye", k)?,
+                target: need(self.target, "target", k)?,
+                fov_deg: need(self.fov_deg, "fov_deg", k)?,
+            }),
             other => return Err(format!("unknown message type {other:?}")),
         })
     }
@@ -187,6 +201,7 @@ mod tests {
                 room: "festival".into(),
                 passcode: Some("x".into()),
                 role: Role::Spectator,
+                resume_token: None,
                 color: Some("#12abEF".into()),
             },
             ClientMsg::Input(Input {
@@ -198,6 +213,11 @@ mod tests {
             }),
             ClientMsg::Ack { tick: 1 << 40 },
             ClientMsg::Ping { nonce: 9 },
+            ClientMsg::View(crate::msg::View {
+                eye: [1.0, 2.0, 3.0],
+                target: [0.0, 20.0, -4.5],
+                fov_deg: 60.0,
+            }),
         ] {
             assert_eq!(decode_client(&encode_client(&m)).expect("decodes"), m);
         }
@@ -238,6 +258,12 @@ mod tests {
             mp(json!({"type": "ack"})),
             mp(json!({"type": "input"})),
             mp(json!({"type": "view", "x": 1})),
+            mp(
+                json!({"type": "view", "eye": [1.0, 2.0], "target": [0.0, 0.0, 0.0], "fov_deg": 60.0}),
+            ),
+            mp(
+                json!({"type": "view", "eye": [1.0, 2.0, 3.0], "target": [0.0, 0.0, 0.0], "fov_deg": "wide"}),
+            ),
             mp(json!({"nonce": 9})),
             // Not a map at all.
             mp(json!("ping")),
@@ -296,7 +322,24 @@ mod tests {
         let hello = decode_client(&mp(json!({"type": "hello", "version": 1, "name": "a",
             "room": "festival", "passcode": null, "role": "pilot"})))
         .expect("decodes");
-        assert!(matches!(hello, ClientMsg::Hello { passcode: None, .. }));
+        assert!(matches!(
+            hello,
+            ClientMsg::Hello {
+                passcode: None,
+                resume_token: None,
+                ..
+            }
+        ));
+        let hello = decode_client(&mp(json!({"type": "hello", "version": 1, "name": "a",
+            "room": "festival", "role": "pilot", "resume_token": "00ff"})))
+        .expect("decodes");
+        assert!(matches!(hello, ClientMsg::Hello { resume_token: Some(t), .. } if t == "00ff"));
+        // A token that is not a string is refused.
+        assert!(
+            decode_client(&mp(json!({"type": "hello", "version": 1, "name": "a",
+            "room": "festival", "role": "pilot", "resume_token": 7})))
+            .is_err()
+        );
         let hello = decode_client(&mp(json!({"type": "hello", "version": 1, "name": "a",
             "room": "festival", "role": "spectator"})))
         .expect("decodes");

@@ -23,6 +23,7 @@ fn hello_without_passcode_from_python_decodes() {
             room: "festival".into(),
             passcode: None,
             role: Role::Pilot,
+            resume_token: None,
             color: None
         }
     );

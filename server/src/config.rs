@@ -15,6 +15,10 @@ pub const DEFAULT_WEB_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../web-c
 /// The room a client lands in when it names none, created at start-up.
 pub const FESTIVAL: &str = "festival";
 
+/// The 200-kite festival (`festival-200.toml`): listed after `festival` when its scene exists.
+/// It keeps its 200 kites in the sky, a pilot taking a server kite's place.
+pub const FESTIVAL_200: &str = "festival-200";
+
 /// Scene files whose name starts so are rooms (the thesis scenes); the scene directory also
 /// holds experiment scenes that are not.
 pub const THESIS_PREFIX: &str = "thesis-";
@@ -45,7 +49,7 @@ pub struct ServerConfig {
     /// Rooms that require a passcode: room name to passcode.
     pub passcodes: HashMap<String, String>,
     /// Rooms clients may join (created when first joined); the first is created at start-up.
-    /// Empty: `festival`, then every `thesis-*` scene file of `scene_dir` by name
+    /// Empty: `festival`, `festival-200` (when its scene file is there), then every `thesis-*` scene file of `scene_dir` by name
     /// (`thesis-single`, `thesis-bridle`, ..., and their `-table` variants).
     pub rooms: Vec<String>,
     /// Threads stepping the festival's physics, the room thread included. 1: a festival of
@@ -124,6 +128,10 @@ pub struct Limits {
     /// Wind particles and sensor forces at most in a snapshot of an SPH room.
     pub max_wind_particles: usize,
     pub max_sensor_forces: usize,
+    /// A pilot whose connection ends without a normal close keeps its kite (flying on its last
+    /// input, shown `reconnecting`) this long for a hello with its resume token; then the kite
+    /// leaves as if the pilot had. Zero: no resume, the kite leaves at once.
+    pub resume_grace: Duration,
 }
 
 impl Default for Limits {
@@ -150,6 +158,7 @@ impl Default for Limits {
             room_idle_close: Duration::from_secs(30),
             max_wind_particles: 512,
             max_sensor_forces: 128,
+            resume_grace: Duration::from_secs(30),
         }
     }
 }
@@ -253,6 +262,13 @@ impl ServerConfig {
             })
             .collect();
         found.sort();
+        if self
+            .scene_dir
+            .join(format!("{FESTIVAL_200}.toml"))
+            .is_file()
+        {
+            found.insert(0, FESTIVAL_200.to_string());
+        }
         found.insert(0, FESTIVAL.to_string());
         found
     }

@@ -16,9 +16,9 @@ use std::time::Duration;
 use axum::extract::ws::{CloseFrame, Message, WebSocket};
 use bytes::Bytes;
 use kitefest_protocol::codec::{decode_client, encode_server, DecodeError};
-use kitefest_protocol::msg::{ClientMsg, ErrorCode, Input, Role, ServerMsg};
+use kitefest_protocol::msg::{ClientMsg, ErrorCode, Input, Role, ServerMsg, View};
 use kitefest_protocol::quant::QuantRanges;
-use kitefest_protocol::PROTOCOL_VERSION;
+use kitefest_protocol::{OLDEST_PROTOCOL_VERSION, PROTOCOL_VERSION};
 use tokio::sync::{mpsc, oneshot, watch};
 use tokio::time::{timeout, Instant};
 
@@ -101,6 +101,9 @@ struct Conn {
     epoch: Instant,
     /// The room's counters once joined.
     room_metrics: Option<Arc<RoomMetrics>>,
+    /// The client closed with code 1000 or with no code: it left, and its session is not held
+    /// for a resume.
+    goodbye: bool,
 }
 
 impl Conn {
@@ -136,23 +139,19 @@ impl Conn {
             ));
         }
         match frame {
-            Message::Binary(bytes) => match decode_client(&bytes) {
+            Message::Binary(bytes) => match decode_frame(&bytes) {
                 Ok(msg) => Ok(Inbound::Msg(msg)),
-                Err(DecodeError::TooLarge(n, max)) => Err(close(
-                    ErrorCode::TooLarge,
-                    format!("message of {n} bytes exceeds the limit of {max} bytes"),
-                )),
-                Err(DecodeError::Malformed(why)) => Err(close(
-                    ErrorCode::Malformed,
-                    format!("not a client message: {why}"),
-                )),
+                Err((code, why)) => Err(close(code, why)),
             },
             Message::Text(_) => Err(close(
                 ErrorCode::Malformed,
                 "text frame: messages are binary MessagePack",
             )),
             Message::Ping(_) | Message::Pong(_) => Ok(Inbound::Control),
-            Message::Close(_) => Ok(Inbound::Ended(Ended::Clean)),
+            Message::Close(frame) => {
+                self.goodbye = frame.as_ref().is_none_or(|f| f.code == 1000);
+                Ok(Inbound::Ended(Ended::Clean))
+            }
         }
     }
 
@@ -183,6 +182,96 @@ impl Conn {
             .await;
         }
     }
+}
+
+/// A binary frame as a client message, or the error code and message that close the
+/// connection.
+pub fn decode_frame(bytes: &[u8]) -> Result<ClientMsg, (ErrorCode, String)> {
+    decode_client(bytes).map_err(|e| match e {
+        DecodeError::TooLarge(n, max) => (
+            ErrorCode::TooLarge,
+            format!("message of {n} bytes exceeds the limit of {max} bytes"),
+        ),
+        DecodeError::Malformed(why) => {
+            (ErrorCode::Malformed, format!("not a client message: {why}"))
+        }
+    })
+}
+
+/// What a hello asks for that no room needs to judge: the protocol version and a room name.
+pub fn check_hello(version: u16, room: &str, rooms: &[String]) -> Result<(), (ErrorCode, String)> {
+    if !(OLDEST_PROTOCOL_VERSION..=PROTOCOL_VERSION).contains(&version) {
+        return Err((
+            ErrorCode::VersionMismatch,
+            format!(
+                "client speaks protocol {version}, this server {OLDEST_PROTOCOL_VERSION} to \
+                 {PROTOCOL_VERSION}"
+            ),
+        ));
+    }
+    if room.is_empty() {
+        return Err((
+            ErrorCode::NoSuchRoom,
+            format!("the hello names no room (rooms: {})", rooms.join(", ")),
+        ));
+    }
+    Ok(())
+}
+
+/// What a message of a joined client asks for.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Action {
+    /// An input for the room (checked and clamped).
+    Input(Input),
+    Ack(kitefest_protocol::Tick),
+    /// The camera of a version-2 client (finite numbers).
+    View(View),
+    /// A pong to send back.
+    Pong(u64),
+    /// Nothing (a spectator's input).
+    Nothing,
+}
+
+/// The connection's handling of one message after the welcome, without the socket: what it
+/// asks for, or the error that closes the connection.
+pub fn on_message(
+    msg: ClientMsg,
+    role: Role,
+    version: u16,
+    ranges: &QuantRanges,
+) -> Result<Action, (ErrorCode, String)> {
+    Ok(match msg {
+        ClientMsg::Hello { .. } => return Err((ErrorCode::Protocol, "a second hello".into())),
+        // Spectators only watch: their inputs are dropped here, before the room.
+        ClientMsg::Input(_) if role != Role::Pilot => Action::Nothing,
+        ClientMsg::Input(input) => {
+            Action::Input(check_input(input, ranges).map_err(|why| (ErrorCode::Malformed, why))?)
+        }
+        ClientMsg::Ack { tick } => Action::Ack(tick),
+        // The camera of a version-2 client; version 1 has no such message.
+        ClientMsg::View(_) if version < 2 => {
+            return Err((
+                ErrorCode::Malformed,
+                "`view` is a protocol version 2 message; the hello named version 1".into(),
+            ))
+        }
+        ClientMsg::View(view) => {
+            let finite = view
+                .eye
+                .iter()
+                .chain(&view.target)
+                .chain([&view.fov_deg])
+                .all(|c| c.is_finite());
+            if !finite {
+                return Err((
+                    ErrorCode::Malformed,
+                    "`view` with a non-finite number".into(),
+                ));
+            }
+            Action::View(view)
+        }
+        ClientMsg::Ping { nonce } => Action::Pong(nonce),
+    })
 }
 
 /// Classifies an error of the WebSocket layer by its type: the client's end, an oversize
@@ -239,6 +328,7 @@ pub async fn serve(ws: WebSocket, ctx: ConnContext, peer: IpAddr) {
         bucket,
         epoch,
         room_metrics: None,
+        goodbye: false,
     };
     let reason = match run(&mut conn, &ctx, peer).await {
         Ok(Ended::Clean) => "client_closed",
@@ -287,6 +377,7 @@ async fn run(conn: &mut Conn, ctx: &ConnContext, peer: IpAddr) -> Result<Ended, 
         room,
         passcode,
         role,
+        resume_token,
         color,
     } = hello
     else {
@@ -295,22 +386,8 @@ async fn run(conn: &mut Conn, ctx: &ConnContext, peer: IpAddr) -> Result<Ended, 
             "the first message must be a hello",
         ));
     };
-    if version != PROTOCOL_VERSION {
-        return Err(close(
-            ErrorCode::VersionMismatch,
-            format!("client speaks protocol {version}, this server {PROTOCOL_VERSION}"),
-        ));
-    }
     let room_name = room;
-    if room_name.is_empty() {
-        return Err(close(
-            ErrorCode::NoSuchRoom,
-            format!(
-                "the hello names no room (rooms: {})",
-                ctx.rooms.available().join(", ")
-            ),
-        ));
-    }
+    check_hello(version, &room_name, &ctx.rooms.available()).map_err(|(c, m)| close(c, m))?;
     // Guesses at a passcode are limited per address, before the room sees them.
     let guarded = ctx.rooms.config().passcodes.contains_key(&room_name);
     if guarded && !ctx.passcode_throttle.take(peer, ctx.started.elapsed()) {
@@ -339,9 +416,11 @@ async fn run(conn: &mut Conn, ctx: &ConnContext, peer: IpAddr) -> Result<Ended, 
         let (reply_tx, reply) = oneshot::channel();
         let req = JoinRequest {
             player_id: player,
+            version,
             name: name.clone(),
             role,
             passcode: passcode.clone(),
+            resume_token: resume_token.clone(),
             color: color.clone(),
             link: ChannelLink {
                 frames: frames_tx,
@@ -382,7 +461,12 @@ async fn run(conn: &mut Conn, ctx: &ConnContext, peer: IpAddr) -> Result<Ended, 
         kick,
     };
     let result = joined(conn, &mut session, welcome, &mut shutdown).await;
-    let _ = room.commands.send(RoomCmd::Leave { player }).await;
+    // A goodbye ends the session; any other end holds a pilot's for a resume.
+    let end = match conn.goodbye {
+        true => RoomCmd::Leave { player },
+        false => RoomCmd::Disconnect { player },
+    };
+    let _ = room.commands.send(end).await;
     result
 }
 
@@ -417,6 +501,8 @@ async fn joined(
     let (room, player, role) = (*room, *player, *role);
     let write_stall = conn.limits.write_stall;
     let idle_timeout = conn.limits.idle_timeout;
+    // The protocol version this client speaks (the welcome answers in the hello's).
+    let version = welcome.version;
     if conn.send_msg(&ServerMsg::Welcome(welcome)).await.is_err() {
         return Ok(Ended::Aborted);
     }
@@ -458,23 +544,21 @@ async fn joined(
                 if matches!(inbound, Inbound::Msg(_)) {
                     idle.as_mut().reset(Instant::now() + idle_timeout);
                 }
-                match inbound {
+                let msg = match inbound {
                     Inbound::Ended(how) => return Ok(how),
-                    Inbound::Control => {}
-                    Inbound::Msg(ClientMsg::Hello { .. }) => return Err(close(ErrorCode::Protocol, "a second hello")),
-                    Inbound::Msg(ClientMsg::Input(input)) => {
-                        // Spectators only watch: their inputs are dropped here, before the room.
-                        if role == Role::Pilot {
-                            let input = check_input(input, ranges).map_err(|why| close(ErrorCode::Malformed, why))?;
-                            send_cmd(room, RoomCmd::Input { player, input }).await?;
-                        }
-                    }
-                    Inbound::Msg(ClientMsg::Ack { tick }) => send_cmd(room, RoomCmd::Ack { player, tick }).await?,
-                    Inbound::Msg(ClientMsg::Ping { nonce }) => {
+                    Inbound::Control => continue,
+                    Inbound::Msg(msg) => msg,
+                };
+                match on_message(msg, role, version, ranges).map_err(|(c, m)| close(c, m))? {
+                    Action::Input(input) => send_cmd(room, RoomCmd::Input { player, input }).await?,
+                    Action::Ack(tick) => send_cmd(room, RoomCmd::Ack { player, tick }).await?,
+                    Action::View(view) => send_cmd(room, RoomCmd::View { player, view }).await?,
+                    Action::Pong(nonce) => {
                         if conn.send_msg(&ServerMsg::Pong { nonce }).await.is_err() {
                             return Ok(Ended::Aborted);
                         }
                     }
+                    Action::Nothing => {}
                 }
             }
         }

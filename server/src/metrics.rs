@@ -56,6 +56,11 @@ pub struct RoomMetrics {
     pub snapshot_encodings: Counter,
     /// Frames waiting in all send queues of the room, sampled at each snapshot.
     pub queued_frames: Gauge,
+    /// Interest groups in use (`crate::interest`), sampled at each snapshot.
+    pub interest_groups: Gauge,
+    /// Room thread CPU time spent making and queueing snapshots (quantizing, interest,
+    /// encoding, fan-out), ns: divided by the snapshots made, the encoder's cost per tick.
+    pub snapshot_send_cpu_ns: Counter,
     /// Bytes written to clients' WebSockets (payloads of binary frames).
     pub bytes_sent: Counter,
     pub frames_sent: Counter,
@@ -66,6 +71,12 @@ pub struct RoomMetrics {
     /// hello); a client that closes or aborts is not counted.
     pub clients_closed_bad_input: Counter,
     pub joins_refused: Counter,
+    /// Pilots whose connection dropped and whose kite the room holds for a resume.
+    pub sessions_held: Gauge,
+    /// Held sessions taken up again with their resume token.
+    pub sessions_resumed: Counter,
+    /// Held sessions whose grace period ran out (the kite left).
+    pub sessions_expired: Counter,
 }
 
 /// A histogram with the [`TICK_BUCKETS_S`] buckets.
@@ -219,7 +230,28 @@ pub fn registry(server: &ServerMetrics, rooms: Arc<Rooms>) -> Registry {
 pub fn render(registry: &Registry) -> String {
     let mut out = String::new();
     prometheus_text::encode(&mut out, registry).expect("writing to a String does not fail");
+    if let Some(rss) = resident_bytes() {
+        let eof = out.strip_suffix("# EOF\n").map(str::len);
+        let line = format!(
+            "# HELP process_resident_memory_bytes Resident set size of the server process.\n\
+             # TYPE process_resident_memory_bytes gauge\n\
+             process_resident_memory_bytes {rss}\n"
+        );
+        match eof {
+            Some(at) => out.insert_str(at, &line),
+            None => out.push_str(&line),
+        }
+    }
     out
+}
+
+/// The process's resident set size, bytes (Linux: `/proc/self/statm`).
+fn resident_bytes() -> Option<u64> {
+    let statm = std::fs::read_to_string("/proc/self/statm").ok()?;
+    let pages: u64 = statm.split_whitespace().nth(1)?.parse().ok()?;
+    // SAFETY: sysconf only reads a system constant.
+    let page = unsafe { libc::sysconf(libc::_SC_PAGESIZE) };
+    (page > 0).then(|| pages * page as u64)
 }
 
 /// The rooms' metrics, one series per open room.
@@ -239,7 +271,7 @@ type PerRoom = (
 );
 
 /// Name (counters without `_total`), help, type and value of the rooms' plain series.
-const PER_ROOM: [PerRoom; 14] = [
+const PER_ROOM: [PerRoom; 19] = [
     (
         "kitefest_ticks_late",
         "Ticks started more than a period late.",
@@ -283,6 +315,18 @@ const PER_ROOM: [PerRoom; 14] = [
         |m| &m.snapshot_encodings,
     ),
     (
+        "kitefest_interest_groups",
+        "Interest groups in use (clients sharing snapshot payloads).",
+        MetricType::Gauge,
+        |m| &m.interest_groups,
+    ),
+    (
+        "kitefest_snapshot_send_cpu_ns",
+        "Room thread CPU time making and queueing snapshots, ns.",
+        MetricType::Counter,
+        |m| &m.snapshot_send_cpu_ns,
+    ),
+    (
         "kitefest_send_queue_frames",
         "Frames waiting in the room's send queues.",
         MetricType::Gauge,
@@ -321,6 +365,24 @@ const PER_ROOM: [PerRoom; 14] = [
     ("kitefest_ticks", "Ticks run.", MetricType::Counter, |m| {
         &m.ticks
     }),
+    (
+        "kitefest_sessions_held",
+        "Dropped pilots whose kite is held for a resume.",
+        MetricType::Gauge,
+        |m| &m.sessions_held,
+    ),
+    (
+        "kitefest_sessions_resumed",
+        "Held sessions resumed with their token.",
+        MetricType::Counter,
+        |m| &m.sessions_resumed,
+    ),
+    (
+        "kitefest_sessions_expired",
+        "Held sessions whose grace period ran out.",
+        MetricType::Counter,
+        |m| &m.sessions_expired,
+    ),
 ];
 
 /// The rolling quantile gauges (labelled `quantile` too): name, help, wall (0) or cpu (1).

@@ -6,22 +6,33 @@
 //! A tick, in order:
 //! 1. inputs: each pilot's latest input drives its own kite only; server-flown kites sway;
 //! 2. the world steps `1 / tick_hz` seconds (in scene-sized sub-steps);
-//! 3. on snapshot ticks the state is quantized once into the history ring, encoded once per
-//!    distinct baseline (the tick a client last acknowledged, if still in the ring, else a
-//!    keyframe) and the same bytes are queued to every client on that baseline;
+//! 3. on snapshot ticks the state is quantized once; each interest group ([`crate::interest`]:
+//!    version-1 clients, or version-2 clients by viewpoint cell and own kite) makes its shown
+//!    state from it, which is encoded once per distinct baseline (the group state last queued
+//!    to a client, if still kept, else a keyframe) and the same bytes are queued to every
+//!    client of that group on that baseline;
 //! 4. events (joined, left, kite added, removed, reset) go to every client.
+//!
+//! Sessions: a pilot whose connection ends without a goodbye ([`RoomCore::disconnect`]) is
+//! held for `limits.resume_grace`: its kite flies on its last input and the others see
+//! `pilot_status` `reconnecting`; a hello with the welcome's resume token within that time
+//! takes the session up again (same player, kite, line and name), after it the pilot leaves.
 
-use std::collections::VecDeque;
 use std::sync::Arc;
 
 use bytes::Bytes;
 use glam::Vec3;
 use kitefest_protocol::codec::encode_server;
+use kitefest_protocol::delta;
 use kitefest_protocol::msg::{
-    ErrorCode, Event, Input, KiteInfo, Role, RoomInfo, RoomListing, ServerMsg, Snapshot, Welcome,
+    ErrorCode, Event, Input, KiteInfo, PilotStatus, Role, RoomInfo, RoomListing, ServerMsg,
+    Snapshot, View, Welcome,
 };
-use kitefest_protocol::quant::{QuantRanges, QuantState};
-use kitefest_protocol::{KiteId, PlayerId, Tick, PROTOCOL_VERSION};
+use kitefest_protocol::quant::{QuantKite, QuantRanges};
+use kitefest_protocol::{KiteId, PlayerId, Tick};
+use std::collections::HashMap;
+
+use crate::interest::{GroupId, GroupKey, Interest, InterestConfig, Shown, TickKites};
 
 use crate::config::Limits;
 use crate::metrics::RoomMetrics;
@@ -81,10 +92,17 @@ pub struct RoomSetup {
 }
 
 pub struct JoinRequest<L> {
+    /// The connection's id: a new session's player id; every later command of this
+    /// connection names it (a resumed session keeps its first player id).
     pub player_id: PlayerId,
+    /// Protocol version of the client's hello (1 or 2); the welcome answers in it.
+    pub version: u16,
     pub name: String,
     pub role: Role,
     pub passcode: Option<String>,
+    /// The resume token of a held or live session to take up; unknown, spent or expired:
+    /// a new session, as without one.
+    pub resume_token: Option<String>,
     /// Colour asked for the pilot's kite (`#rrggbb`); used when valid, else one is assigned.
     pub color: Option<String>,
     pub link: L,
@@ -99,12 +117,27 @@ pub struct Refusal {
 
 struct Client<L> {
     id: PlayerId,
+    /// The connection attached now (`id` until the session is resumed).
+    conn: PlayerId,
+    /// Pilots only: what a hello must carry to take this session up (a new one per welcome).
+    token: Option<String>,
+    /// Set while the session is held after its connection dropped: the tick at which it ends.
+    held_until: Option<Tick>,
     name: String,
     /// `None` for spectators.
     kite: Option<KiteId>,
     link: L,
-    /// Last snapshot tick the client decoded: its delta baseline while in the history ring.
+    /// Last snapshot tick the client decoded (acks are kept for the record; the baseline is
+    /// the last snapshot queued, which TCP delivers before the next).
     acked: Option<Tick>,
+    /// Protocol version of its hello: 1 gets every kite every snapshot.
+    version: u16,
+    /// Its camera (version 2), if it told it.
+    view: Option<View>,
+    /// Its interest group's key (kept while the viewpoint stays near the cell).
+    group_key: Option<GroupKey>,
+    /// The group state last queued to it, (group, tick): the baseline of its next snapshot.
+    last_queued: Option<(GroupId, Tick)>,
     /// Latest input; held until the next one (a hand target and a reel rate are states).
     input: PilotInput,
     /// A tug applies at one tick only.
@@ -152,8 +185,8 @@ pub struct RoomCore<L> {
     snapshot_due: f32,
     ranges: QuantRanges,
     clients: Vec<Client<L>>,
-    /// Quantized snapshots by tick, oldest first: the baselines clients may acknowledge.
-    history: VecDeque<(Tick, Arc<QuantState>)>,
+    /// Interest groups and the states they showed: the baselines of their clients.
+    interest: Interest,
     server_kites: Vec<ServerKite>,
     /// Kites kept in the sky: server-flown ones while no pilot is in the room.
     server_kites_full: usize,
@@ -177,7 +210,10 @@ impl<L: ClientLink> RoomCore<L> {
             snapshot_due: 1.0 - setup.snapshot_hz / setup.tick_hz,
             ranges: QuantRanges::default(),
             clients: Vec::new(),
-            history: VecDeque::new(),
+            interest: Interest::new(InterestConfig {
+                history: setup.limits.history_snapshots.clamp(1, 16),
+                ..InterestConfig::default()
+            }),
             server_kites: Vec::new(),
             server_kites_full: 0,
             next_server_kite: 1,
@@ -239,6 +275,13 @@ impl<L: ClientLink> RoomCore<L> {
                 );
             }
         }
+        if let Some(i) = req
+            .resume_token
+            .as_deref()
+            .and_then(|t| self.session_with_token(t))
+        {
+            return Ok(self.resume(i, req));
+        }
         if self.clients.len() >= self.setup.limits.max_clients_per_room {
             return refuse(
                 ErrorCode::RoomFull,
@@ -248,10 +291,10 @@ impl<L: ClientLink> RoomCore<L> {
                 ),
             );
         }
-        let name: String = match req.name.trim() {
+        let name = self.unique_name(match req.name.trim() {
             "" => format!("pilot {}", req.player_id),
-            n => n.chars().take(32).collect(),
-        };
+            n => n.to_string(),
+        });
         let kite = match req.role {
             Role::Spectator => None,
             Role::Pilot => {
@@ -268,7 +311,28 @@ impl<L: ClientLink> RoomCore<L> {
                             Some(c) if kitefest_protocol::strict::valid_color(c) => c,
                             _ => free_color(&self.world, req.player_id as usize),
                         };
-                        self.world.add_pilot_kite(&name, color)
+                        // A server kite about to give way: the pilot takes its hand and line.
+                        let full = self.server_kites_full.saturating_sub(pilots + 1);
+                        let retired = (self.server_kites.len() > full)
+                            .then(|| self.server_kites.pop())
+                            .flatten()
+                            .and_then(|s| {
+                                let len = self
+                                    .world
+                                    .kite_views()
+                                    .iter()
+                                    .find(|v| v.id == s.id)
+                                    .map(|v| v.line_length_m);
+                                self.world.remove_kite(s.id);
+                                self.events.push(Event::KiteRemoved { kite_id: s.id });
+                                len.map(|l| (s.hand0, l))
+                            });
+                        match retired {
+                            Some((hand, len)) => {
+                                self.world.add_pilot_kite_at(&name, color, hand, len)
+                            }
+                            None => self.world.add_pilot_kite(&name, color),
+                        }
                     }
                     PilotPolicy::SceneKite => {
                         let taken: Vec<KiteId> =
@@ -298,12 +362,20 @@ impl<L: ClientLink> RoomCore<L> {
             player_id: req.player_id,
             name: name.clone(),
         });
+        let token = kite.and_then(|_| new_token());
         self.clients.push(Client {
             id: req.player_id,
-            name,
+            conn: req.player_id,
+            token: token.clone(),
+            held_until: None,
+            name: name.clone(),
             kite,
             link: req.link,
             acked: None,
+            version: req.version,
+            view: None,
+            group_key: None,
+            last_queued: None,
             input: PilotInput::default(),
             tug_pending: 0.0,
             seq_received: 0,
@@ -319,18 +391,161 @@ impl<L: ClientLink> RoomCore<L> {
             self.balance_server_kites();
         }
         self.update_gauges();
-        Ok(Welcome {
-            version: PROTOCOL_VERSION,
-            player_id: req.player_id,
+        Ok(self.welcome(req.player_id, req.version, kite, token, name))
+    }
+
+    fn welcome(
+        &self,
+        player: PlayerId,
+        version: u16,
+        kite: Option<KiteId>,
+        token: Option<String>,
+        name: String,
+    ) -> Welcome {
+        Welcome {
+            version,
+            player_id: player,
             kite_id: kite,
             tick_hz: self.setup.tick_hz,
             snapshot_hz: self.setup.snapshot_hz,
             room: self.room_info(),
-        })
+            resume_token: token,
+            resume_grace_s: self.setup.limits.resume_grace.as_secs_f32(),
+            name,
+        }
     }
 
-    /// A client left (or its connection ended). Idempotent.
-    pub fn leave(&mut self, player: PlayerId) {
+    /// The session whose token is `token`, compared in constant time with every token.
+    fn session_with_token(&self, token: &str) -> Option<usize> {
+        let mut found = None;
+        for (i, c) in self.clients.iter().enumerate() {
+            if let Some(t) = &c.token {
+                if constant_time_eq(t.as_bytes(), token.as_bytes()) {
+                    found = Some(i);
+                }
+            }
+        }
+        found
+    }
+
+    /// Attaches `req`'s connection to the session at `i`: held, or still attached to a
+    /// connection the client has given up on (a half-open socket), which is closed.
+    fn resume(&mut self, i: usize, req: JoinRequest<L>) -> Welcome {
+        let token = new_token();
+        let c = &mut self.clients[i];
+        let was_held = c.held_until.take().is_some();
+        if !was_held {
+            c.link.kick(
+                ErrorCode::Protocol,
+                "the session was resumed by another connection".into(),
+            );
+        }
+        c.link = req.link;
+        c.conn = req.player_id;
+        c.token = token.clone();
+        // The new connection has no baseline: it starts from a keyframe. The session keeps
+        // its camera and interest group; the stream is in the version of the new hello.
+        c.acked = None;
+        c.last_queued = None;
+        c.version = req.version;
+        if c.version < 2 {
+            c.view = None;
+        }
+        c.dropped_in_row = 0;
+        let (id, kite, name) = (c.id, c.kite, c.name.clone());
+        if was_held {
+            if let Some(kite_id) = kite {
+                self.events.push(Event::PilotStatus {
+                    kite_id,
+                    status: PilotStatus::Flying,
+                });
+            }
+        }
+        self.metrics.sessions_resumed.inc();
+        self.update_gauges();
+        self.welcome(id, req.version, kite, token, name)
+    }
+
+    /// `wanted` cut to 32 characters, or when a client of the room has that name already,
+    /// `wanted 2`, `wanted 3`, ... (cut so that the whole stays within 32 characters).
+    fn unique_name(&self, wanted: String) -> String {
+        let taken = |n: &str| self.clients.iter().any(|c| c.name.eq_ignore_ascii_case(n));
+        let base: String = wanted.chars().take(32).collect();
+        if !taken(&base) {
+            return base;
+        }
+        (2..)
+            .map(|k| {
+                let suffix = format!(" {k}");
+                let keep = 32 - suffix.chars().count();
+                let stem: String = base.chars().take(keep).collect();
+                format!("{}{suffix}", stem.trim_end())
+            })
+            .find(|n| !taken(n))
+            .expect("some suffix is free")
+    }
+
+    /// The connection `conn` ended without a goodbye: a pilot's session is held for the
+    /// resume grace (its kite flies on its last input), anyone else leaves. Idempotent.
+    pub fn disconnect(&mut self, conn: PlayerId) {
+        let Some(i) = self.clients.iter().position(|c| c.conn == conn) else {
+            return;
+        };
+        self.hold(i);
+    }
+
+    /// Holds the session at `i`, or removes the client when it cannot be resumed.
+    fn hold(&mut self, i: usize) {
+        let grace_ticks =
+            (self.setup.limits.resume_grace.as_secs_f32() * self.setup.tick_hz).ceil() as Tick;
+        let c = &mut self.clients[i];
+        if c.held_until.is_some() {
+            return;
+        }
+        match c.kite {
+            Some(kite_id) if c.token.is_some() && grace_ticks > 0 => {
+                c.held_until = Some(self.tick + grace_ticks);
+                c.acked = None;
+                c.last_queued = None;
+                self.events.push(Event::PilotStatus {
+                    kite_id,
+                    status: PilotStatus::Reconnecting,
+                });
+                self.update_gauges();
+            }
+            _ => {
+                let id = c.id;
+                self.remove(id);
+            }
+        }
+    }
+
+    /// Removes the sessions whose grace ran out.
+    fn expire_held(&mut self) {
+        let now = self.tick;
+        let expired: Vec<PlayerId> = self
+            .clients
+            .iter()
+            .filter(|c| c.held_until.is_some_and(|t| t <= now))
+            .map(|c| c.id)
+            .collect();
+        for id in expired {
+            self.metrics.sessions_expired.inc();
+            self.remove(id);
+        }
+    }
+
+    /// The client of connection `conn` left with a goodbye: it goes at once, its kite too.
+    /// Idempotent; a connection whose session was resumed elsewhere no longer names it.
+    pub fn leave(&mut self, conn: PlayerId) {
+        if let Some(c) = self.clients.iter().find(|c| c.conn == conn) {
+            let id = c.id;
+            self.remove(id);
+        }
+    }
+
+    /// Forgets the session of player `player` and its kite.
+    fn remove(&mut self, player: PlayerId) {
         let Some(i) = self.clients.iter().position(|c| c.id == player) else {
             return;
         };
@@ -352,7 +567,7 @@ impl<L: ClientLink> RoomCore<L> {
         let Some(c) = self
             .clients
             .iter_mut()
-            .find(|c| c.id == player && c.kite.is_some())
+            .find(|c| c.conn == player && c.kite.is_some() && c.held_until.is_none())
         else {
             return;
         };
@@ -366,10 +581,39 @@ impl<L: ClientLink> RoomCore<L> {
         c.seq_received = input.seq;
     }
 
+    /// Where a (version 2) client's camera is; the connection has checked that it is finite.
+    pub fn view(&mut self, player: PlayerId, view: View) {
+        if let Some(c) = self
+            .clients
+            .iter_mut()
+            .find(|c| c.conn == player && c.held_until.is_none())
+        {
+            c.view = Some(view);
+        }
+    }
+
+    /// The protocol version and the view of the session of connection `conn` (tests).
+    #[cfg(test)]
+    pub(crate) fn session_view(&self, conn: PlayerId) -> Option<(u16, Option<View>)> {
+        self.clients
+            .iter()
+            .find(|c| c.conn == conn)
+            .map(|c| (c.version, c.view))
+    }
+
+    /// Interest groups in use (metrics and tests).
+    pub fn interest_groups(&self) -> usize {
+        self.interest.group_count()
+    }
+
     /// The client decoded the snapshot of `tick`; later acks only (TCP keeps order).
     pub fn ack(&mut self, player: PlayerId, tick: Tick) {
         let now = self.tick;
-        if let Some(c) = self.clients.iter_mut().find(|c| c.id == player) {
+        if let Some(c) = self
+            .clients
+            .iter_mut()
+            .find(|c| c.conn == player && c.held_until.is_none())
+        {
             if tick <= now && c.acked.is_none_or(|a| tick > a) {
                 c.acked = Some(tick);
             }
@@ -379,6 +623,7 @@ impl<L: ClientLink> RoomCore<L> {
     /// One fixed tick: inputs, world step, snapshot when due, events. Returns true when a
     /// snapshot went out.
     pub fn tick(&mut self) -> bool {
+        self.expire_held();
         let inputs = self.gather_inputs();
         let mut tug_inputs = inputs.clone();
         for (id, input) in &mut tug_inputs {
@@ -438,41 +683,108 @@ impl<L: ClientLink> RoomCore<L> {
     }
 
     fn send_snapshot(&mut self) {
+        let cpu0 = crate::room_runner::thread_cpu_time();
         let limits = &self.setup.limits;
         let state = snapshot_codec::world_state(
             &self.world,
             limits.max_wind_particles,
             limits.max_sensor_forces,
         );
-        let target = Arc::new(snapshot_codec::quantize(&state, &self.ranges));
-        self.history.push_back((self.tick, target.clone()));
-        while self.history.len() > limits.history_snapshots {
-            self.history.pop_front();
+        let q = snapshot_codec::quantize(&state, &self.ranges);
+        let (wind_particles, sensor_forces) = (q.wind_particles, q.sensor_forces);
+        let kites = TickKites::new(q.kites, &self.ranges);
+        // Each client's group: version 1 all in one; version 2 by viewpoint cell and own kite.
+        let centre = room_centre(&kites);
+        let mut used: Vec<GroupId> = Vec::with_capacity(self.clients.len());
+        let mut client_groups: Vec<Option<GroupId>> = Vec::with_capacity(self.clients.len());
+        for c in &mut self.clients {
+            // A held session is sent nothing until it is resumed.
+            if c.held_until.is_some() {
+                client_groups.push(None);
+                continue;
+            }
+            let key = if c.version < 2 {
+                GroupKey::Everything
+            } else {
+                let own_pos = c
+                    .kite
+                    .and_then(|k| kites.full.binary_search_by_key(&k, |q| q.id).ok())
+                    .map(|i| kites.positions[i]);
+                let point = c
+                    .view
+                    .map(|v| Vec3::from(v.eye))
+                    .or(own_pos)
+                    .unwrap_or(centre);
+                match c.group_key {
+                    Some(k @ GroupKey::View { cell, own })
+                        if own == c.kite && self.interest.near_cell(point, cell) =>
+                    {
+                        k
+                    }
+                    _ => GroupKey::View {
+                        cell: self.interest.cell(point),
+                        own: c.kite,
+                    },
+                }
+            };
+            c.group_key = Some(key);
+            let g = self.interest.group(key);
+            client_groups.push(Some(g));
+            used.push(g);
         }
-        // One payload per distinct baseline; one message per (baseline, input echo): every
-        // spectator on a baseline shares one buffer, pilots share the payload encoding.
-        let mut cache = SnapshotCache::default();
+        used.sort_unstable();
+        used.dedup();
+        self.interest.update(self.tick, &kites, &used);
+        let mut cache = SnapshotCache {
+            wind_particles: &wind_particles,
+            sensor_forces: &sensor_forces,
+            payloads: HashMap::new(),
+            frames: HashMap::new(),
+        };
         let mut gone = Vec::new();
         let mut queued_frames = 0usize;
-        for c in &mut self.clients {
+        for (c, &g) in self.clients.iter_mut().zip(&client_groups) {
+            let Some(g) = g else {
+                continue;
+            };
+            let Some(target) = self.interest.shown(g, self.tick) else {
+                continue;
+            };
             let baseline = c
-                .acked
-                .and_then(|a| self.history.iter().find(|(t, _)| *t == a && a < self.tick));
+                .last_queued
+                .and_then(|(bg, bt)| self.interest.shown(bg, bt).map(|s| ((bg, bt), s)));
             let frame = cache.frame(
                 self.tick,
-                &target,
-                baseline.map(|(t, q)| (*t, q.as_ref())),
+                (g, target),
+                baseline,
+                c.version,
                 c.seq_applied,
                 &self.metrics,
             );
-            if !queue_snapshot(c, frame, limits, &self.metrics) {
-                gone.push(c.id);
+            match queue_snapshot(c, frame, limits, &self.metrics) {
+                Queued::Yes => c.last_queued = Some((g, self.tick)),
+                Queued::Dropped => {}
+                Queued::Gone => gone.push(c.id),
             }
             queued_frames += limits.send_queue_frames.saturating_sub(c.link.free_slots());
         }
         self.metrics.queued_frames.set(queued_frames as i64);
+        self.metrics
+            .interest_groups
+            .set(self.interest.group_count() as i64);
         for id in gone {
-            self.leave(id);
+            self.drop_player(id);
+        }
+        let cpu = crate::room_runner::thread_cpu_time().saturating_sub(cpu0);
+        self.metrics
+            .snapshot_send_cpu_ns
+            .inc_by(cpu.as_nanos() as u64);
+    }
+
+    /// The room gave up on player `id`'s connection (closed, or kicked as too slow).
+    fn drop_player(&mut self, id: PlayerId) {
+        if let Some(i) = self.clients.iter().position(|c| c.id == id) {
+            self.hold(i);
         }
     }
 
@@ -486,7 +798,7 @@ impl<L: ClientLink> RoomCore<L> {
         };
         let frame = Bytes::from(encode_server(&msg));
         let mut gone = Vec::new();
-        for c in &mut self.clients {
+        for c in self.clients.iter_mut().filter(|c| c.held_until.is_none()) {
             match c.link.try_send(frame.clone()) {
                 Ok(()) => {}
                 Err(LinkError::Full) => {
@@ -501,7 +813,7 @@ impl<L: ClientLink> RoomCore<L> {
             }
         }
         for id in gone {
-            self.leave(id);
+            self.drop_player(id);
         }
     }
 
@@ -580,11 +892,30 @@ impl<L: ClientLink> RoomCore<L> {
     }
 
     fn update_gauges(&self) {
-        self.metrics.clients.set(self.clients.len() as i64);
+        let held = self
+            .clients
+            .iter()
+            .filter(|c| c.held_until.is_some())
+            .count();
+        self.metrics.sessions_held.set(held as i64);
+        self.metrics.clients.set((self.clients.len() - held) as i64);
         self.metrics
             .pilots
             .set(self.clients.iter().filter(|c| c.kite.is_some()).count() as i64);
         self.metrics.kites.set(self.world.kite_ids().len() as i64);
+    }
+}
+
+/// A resume token: 128 bits from the operating system's generator as 32 hex digits; `None`
+/// (no resume for this session) if the generator fails.
+fn new_token() -> Option<String> {
+    let mut bytes = [0u8; 16];
+    match getrandom::fill(&mut bytes) {
+        Ok(()) => Some(bytes.iter().map(|b| format!("{b:02x}")).collect()),
+        Err(e) => {
+            tracing::warn!("no resume token: {e}");
+            None
+        }
     }
 }
 
@@ -593,61 +924,94 @@ fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
     a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
 }
 
-/// The snapshot messages of one tick: one payload per distinct baseline, one message per
-/// (baseline, input echo), each encoded once and shared by every client that needs it.
-#[derive(Default)]
-struct SnapshotCache {
-    payloads: Vec<(Option<Tick>, Vec<u8>)>,
-    frames: Vec<((Option<Tick>, u32), Bytes)>,
+/// Centre of the kites' positions (the viewpoint of a spectator that told no view).
+fn room_centre(kites: &TickKites) -> Vec3 {
+    if kites.positions.is_empty() {
+        return Vec3::ZERO;
+    }
+    kites.positions.iter().copied().sum::<Vec3>() / kites.positions.len() as f32
 }
 
-impl SnapshotCache {
-    /// The message for a client on `baseline` (none: a keyframe) whose last applied input is
-    /// `ack_input`, encoded on first use.
+/// A client's baseline: the (group, tick) state last queued to it; none: a keyframe.
+type Baseline = Option<(GroupId, Tick)>;
+
+/// The snapshot messages of one tick: one payload per (baseline, group), one message per
+/// (baseline, group, input echo), each encoded once and shared by every client that needs it.
+struct SnapshotCache<'a> {
+    wind_particles: &'a [[i32; 3]],
+    sensor_forces: &'a [([i32; 3], [i32; 3])],
+    payloads: HashMap<(Baseline, GroupId), Bytes>,
+    frames: HashMap<(Baseline, GroupId, u32), Bytes>,
+}
+
+impl SnapshotCache<'_> {
+    /// The message for a client of group `target` on `baseline` (none: a keyframe) whose last
+    /// applied input is `ack_input`, encoded on first use; version-1 clients get payload
+    /// version 1 (they are all in the one group that shows every kite).
     fn frame(
         &mut self,
         tick: Tick,
-        target: &QuantState,
-        baseline: Option<(Tick, &QuantState)>,
+        (group, target): (GroupId, &Shown),
+        baseline: Option<((GroupId, Tick), &Shown)>,
+        version: u16,
         ack_input: u32,
         metrics: &RoomMetrics,
     ) -> Bytes {
-        let base_tick = baseline.map(|(t, _)| t);
-        let key = (base_tick, ack_input);
-        if let Some((_, f)) = self.frames.iter().find(|(k, _)| *k == key) {
+        let base_key = baseline.map(|(k, _)| k);
+        let key = (base_key, group, ack_input);
+        if let Some(f) = self.frames.get(&key) {
             return f.clone();
         }
-        let payload = match self.payloads.iter().find(|(b, _)| *b == base_tick) {
-            Some((_, p)) => p.clone(),
+        let payload = match self.payloads.get(&(base_key, group)) {
+            Some(p) => p.clone(),
             None => {
-                let p = snapshot_codec::encode(target, baseline.map(|(_, q)| q));
+                let t: Vec<&QuantKite> = target.iter().map(|k| k.as_ref()).collect();
+                let b: Option<Vec<&QuantKite>> =
+                    baseline.map(|(_, s)| s.iter().map(|k| k.as_ref()).collect());
+                let encode = if version < 2 {
+                    delta::encode_v1
+                } else {
+                    delta::encode_v2
+                };
+                let p = Bytes::from(encode(
+                    &t,
+                    b.as_deref(),
+                    self.wind_particles,
+                    self.sensor_forces,
+                ));
                 metrics.snapshot_encodings.inc();
-                self.payloads.push((base_tick, p.clone()));
+                self.payloads.insert((base_key, group), p.clone());
                 p
             }
         };
         let msg = ServerMsg::Snapshot(Snapshot {
             tick,
-            baseline: base_tick.unwrap_or(tick),
-            keyframe: base_tick.is_none(),
+            baseline: base_key.map_or(tick, |(_, t)| t),
+            keyframe: base_key.is_none(),
             ack_input,
-            payload,
+            payload: payload.to_vec(),
         });
         let f = Bytes::from(encode_server(&msg));
-        self.frames.push((key, f.clone()));
+        self.frames.insert(key, f.clone());
         f
     }
 }
 
+enum Queued {
+    Yes,
+    Dropped,
+    Gone,
+}
+
 /// Queues a snapshot for a client, keeping `event_reserve_frames` of its queue for events; a
 /// client that has not read `max_dropped_in_row` snapshots is kicked as too slow. Returns
-/// whether the client stays.
+/// whether it was queued, dropped or the client is gone.
 fn queue_snapshot<L: ClientLink>(
     c: &mut Client<L>,
     frame: Bytes,
     limits: &Limits,
     metrics: &RoomMetrics,
-) -> bool {
+) -> Queued {
     let sent = if c.link.free_slots() <= limits.event_reserve_frames {
         Err(LinkError::Full)
     } else {
@@ -657,7 +1021,7 @@ fn queue_snapshot<L: ClientLink>(
         Ok(()) => {
             c.dropped_in_row = 0;
             metrics.snapshots_queued.inc();
-            true
+            Queued::Yes
         }
         Err(LinkError::Full) => {
             c.dropped_in_row += 1;
@@ -665,10 +1029,10 @@ fn queue_snapshot<L: ClientLink>(
             if c.dropped_in_row > limits.max_dropped_in_row {
                 let why = format!("{} snapshots in a row not read", c.dropped_in_row);
                 c.link.kick(ErrorCode::TooSlow, why);
-                return false;
+                return Queued::Gone;
             }
-            true
+            Queued::Dropped
         }
-        Err(LinkError::Closed) => false,
+        Err(LinkError::Closed) => Queued::Gone,
     }
 }

@@ -7,6 +7,7 @@ with the standard library.
     python3 tests/python/client.py ws://127.0.0.1:8080/ws [--room festival] [--seconds 4]
     python3 tests/python/client.py --self-test      # decode the examples of docs/protocol.md
     python3 tests/python/client.py --vectors FILE   # decode payloads of the Rust coder
+    python3 tests/python/client.py URL --resume     # drop the connection, resume the session
 
 It joins as a pilot, decodes keyframes and deltas, acknowledges every snapshot, reels its line
 in, checks what it decodes, prints one JSON line of findings and exits 0 when every check held.
@@ -154,7 +155,8 @@ class Reader:
 def decode_payload(data, baseline):
     """Returns {"kites": {id: (tails, [words])}, "particles": [[w]*3], "sensors": [([w]*3, [w]*3)]}."""
     r = Reader(data)
-    if r.u8() != 1:
+    version = r.u8()
+    if version not in (1, 2):
         raise PayloadError("payload version")
     flags = r.u8()
     if flags & ~1:
@@ -162,13 +164,22 @@ def decode_payload(data, baseline):
     if flags & 1 and baseline is None:
         raise PayloadError("a delta without its baseline")
     kites, last_id = {}, -1
+    if version == 2 and flags & 1:
+        # Version 2: kites the payload does not list keep their baseline state.
+        kites = dict(baseline["kites"])
     for _ in range(r.uvarint()):
         kid = r.uvarint()
+        if version == 2 and last_id >= 0:
+            kid += last_id  # ids are gaps from the previous listed id
         if kid <= last_id:
             raise PayloadError("kite ids not ascending")
         last_id = kid
         kind = r.u8()
-        if kind == 0:
+        if version == 2 and kind == 3:
+            if baseline is None or kid not in baseline["kites"]:
+                raise PayloadError(f"kite {kid} removed but not in the baseline")
+            del kites[kid]
+        elif kind == 0:
             tails, n = r.uvarint(), r.uvarint()
             kites[kid] = (tails, [r.svarint() for _ in range(n)])
         elif kind in (1, 2):
@@ -200,7 +211,9 @@ def decode_payload(data, baseline):
 def decode_kite(tails, w, rg):
     """Section 6.3: the words of a kite to metres."""
     L, T = rg["line_points"], rg["tail_points"]
-    if len(w) != 15 + 3 * (L - 2) + 3 * T * tails:
+    full = 15 + 3 * (L - 2) + 3 * T * tails
+    coarse = len(w) == 15 and full != 15  # a far kite: straight line, no tail points
+    if len(w) != full and not coarse:
         raise PayloadError("word count does not match the tails")
     mn, ps, pt = rg["position_min"], rg["position_step_m"], rg["point_step_m"]
     P = [mn[a] + w[a] * ps for a in range(3)]
@@ -213,10 +226,10 @@ def decode_kite(tails, w, rg):
     line = [H]
     for j in range(1, L - 1):
         o = 15 + 3 * (j - 1)
-        line.append([H[a] + (E[a] - H[a]) * j / (L - 1) + w[o + a] * pt for a in range(3)])
+        line.append([H[a] + (E[a] - H[a]) * j / (L - 1) + (0 if coarse else w[o + a] * pt) for a in range(3)])
     line.append(E)
     at, tail_list = 15 + 3 * (L - 2), []
-    for _ in range(tails):
+    for _ in range(0 if coarse else tails):
         prev, tail = P, []
         for _ in range(T):
             prev = [prev[a] + w[at + a] * pt for a in range(3)]
@@ -319,9 +332,12 @@ def norm(v):
 def run(url, room, seconds):
     ws = WebSocket(url)
     send = lambda m: ws.send_binary(msgpack.packb(m, use_bin_type=True))
-    send({"type": "hello", "version": 1, "name": "python", "room": room, "passcode": None, "role": "pilot"})
+    send({"type": "hello", "version": 2, "name": "python", "room": room, "passcode": None, "role": "pilot"})
     msg = msgpack.unpackb(ws.recv(), raw=False)
     check(msg.get("type") == "welcome", f"expected a welcome, got {msg}")
+    check(msg.get("version") == 2, f"the welcome answers in version 2: {msg.get('version')}")
+    # Version 2: tell the server where the camera is (it then sends the kites near it more often).
+    send({"type": "view", "eye": [-20.0, 10.0, 0.0], "target": [10.0, 15.0, 0.0], "fov_deg": 60.0})
     welcome = msg
     rg = welcome["room"]["ranges"]
     mine = welcome["kite_id"]
@@ -414,6 +430,78 @@ def run(url, room, seconds):
     )
 
 
+def resume(url, room):
+    """Joins as a pilot and as a watcher, aborts the pilot's TCP connection (a reset, no close
+    frame), resumes with the welcome's resume_token (docs/protocol.md, section 2.1) and checks
+    that the kite, the player, the name and the line come back and that the watcher saw the
+    pilot_status events."""
+    def hello(ws, name, role, token=None, version=1):
+        m = {"type": "hello", "version": version, "name": name, "room": room, "passcode": None, "role": role}
+        if token is not None:
+            m["resume_token"] = token
+        ws.send_binary(msgpack.packb(m, use_bin_type=True))
+        w = msgpack.unpackb(ws.recv(), raw=False)
+        check(w.get("type") == "welcome", f"expected a welcome, got {w}")
+        return w
+
+    def my_line(ws, rg, kite, states):
+        # Reads until a snapshot holding `kite`; acks it; returns its line length.
+        while True:
+            data = ws.recv()
+            check(data is not None, f"server closed: {ws.close_reason}")
+            m = msgpack.unpackb(data, raw=False)
+            if m["type"] != "snapshot":
+                continue
+            base = None if m["keyframe"] else states.get(m["baseline"])
+            if not m["keyframe"] and base is None:
+                continue
+            st = decode_payload(m["payload"], base)
+            states[m["tick"]] = st
+            ws.send_binary(msgpack.packb({"type": "ack", "tick": m["tick"]}))
+            if kite in st["kites"]:
+                return decode_kite(*st["kites"][kite], rg)["line_length_m"]
+
+    def wait_status(ws, kite, status):
+        while True:
+            data = ws.recv()
+            check(data is not None, f"watcher closed: {ws.close_reason}")
+            m = msgpack.unpackb(data, raw=False)
+            if m["type"] == "events":
+                for e in m["events"]:
+                    if e["kind"] == "pilot_status" and e["kite_id"] == kite and e["status"] == status:
+                        return m["tick"]
+
+    watcher = WebSocket(url)
+    hello(watcher, "watcher", "spectator")
+    pilot = WebSocket(url)
+    # The pilot speaks version 2 with a view; the resumed session answers in version 2 again.
+    w = hello(pilot, "py", "pilot", version=2)
+    check(w.get("version") == 2, f"the welcome answers in version 2: {w.get('version')}")
+    pilot.send_binary(msgpack.packb({"type": "view", "eye": [-20.0, 10.0, 0.0], "target": [10.0, 15.0, 0.0],
+                                     "fov_deg": 60.0}, use_bin_type=True))
+    kite, token, rg = w["kite_id"], w["resume_token"], w["room"]["ranges"]
+    check(isinstance(token, str) and len(token) == 32 and all(c in "0123456789abcdef" for c in token), f"token {token!r}")
+    check(w["resume_grace_s"] > 0, "a grace period")
+    before = my_line(pilot, rg, kite, {})
+    # Abort: a zero linger turns the close into a TCP reset.
+    pilot.sock.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
+    pilot.sock.close()
+    dropped = wait_status(watcher, kite, "reconnecting")
+    again = WebSocket(url)
+    w2 = hello(again, "another name", "pilot", token, version=2)
+    check(w2.get("version") == 2, f"the resumed welcome answers in version 2: {w2.get('version')}")
+    check(w2["kite_id"] == kite, f"resumed kite {w2['kite_id']}, had {kite}")
+    check(w2["player_id"] == w["player_id"], "the same player")
+    check(w2["name"] == w["name"], f"the same name: {w2['name']!r}")
+    check(w2["resume_token"] not in (None, token), "a fresh token")
+    after = my_line(again, rg, kite, {})
+    back = wait_status(watcher, kite, "flying")
+    again.close()
+    watcher.close()
+    print(json.dumps({"resumed": True, "kite_id": kite, "name": w2["name"], "line_before_m": before,
+                      "line_after_m": after, "reconnecting_tick": dropped, "flying_tick": back}))
+
+
 def main():
     args = sys.argv[1:]
     if args == ["--self-test"]:
@@ -430,6 +518,9 @@ def main():
         room = args[args.index("--room") + 1]
     if "--seconds" in args:
         seconds = float(args[args.index("--seconds") + 1])
+    if "--resume" in args:
+        resume(url, room)
+        return
     run(url, room, seconds)
 
 
