@@ -153,6 +153,39 @@ pub fn cp_chord_fraction(alpha_deg: f32) -> f32 {
     0.25 + 0.25 * (alpha_deg.clamp(0.0, 90.0) / 90.0)
 }
 
+/// How far a face's centre of pressure moves from its thin-plate place towards the leading
+/// edges, for a face meeting the relative wind `vc` (body axes): `b` 0 at small angles (the thin
+/// plate's weights) to 1 at 90 degrees (uniform), and the in-plane wind's chordwise and spanwise
+/// parts `uc`, `us` (which edge leads, and how much). Shared by the per-panel rungs' weights
+/// (`Kite::aero_table`) and the vortex lattice's spanwise law (`vortex`).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct CpShift {
+    pub b: f32,
+    pub uc: f32,
+    pub us: f32,
+}
+
+impl Face {
+    #[inline(always)]
+    pub(crate) fn cp_shift(&self, vc: Vec3) -> CpShift {
+        let speed = vc.length();
+        let normal_part = self.normal_b.dot(vc);
+        let sin_a = if speed > 1e-6 {
+            (normal_part / speed).abs().min(1.0)
+        } else {
+            0.0
+        };
+        let x_cp = cp_chord_fraction(sin_a.asin().to_degrees());
+        let b = ((x_cp - self.thin_cp) / (0.5 - self.thin_cp)).clamp(0.0, 1.0);
+        let in_plane = (vc - self.normal_b * normal_part).normalize_or_zero();
+        CpShift {
+            b,
+            uc: in_plane.dot(self.chord_b),
+            us: in_plane.dot(self.span_b),
+        }
+    }
+}
+
 /// One face of the kite: a flat grid of sensor panels.
 #[derive(Debug, Clone)]
 pub struct Face {
@@ -689,16 +722,7 @@ impl Kite {
             let speed = vc.length();
             damp_lin += face.damping_lin_b * (DAMPING_BOUND * rho * speed);
             damp_ang += face.damping_ang_b * (DAMPING_BOUND * rho * speed);
-            let normal_part = face.normal_b.dot(vc);
-            let sin_a = if speed > 1e-6 {
-                (normal_part / speed).abs().min(1.0)
-            } else {
-                0.0
-            };
-            let x_cp = cp_chord_fraction(sin_a.asin().to_degrees());
-            let b = ((x_cp - face.thin_cp) / (0.5 - face.thin_cp)).clamp(0.0, 1.0);
-            let in_plane = (vc - face.normal_b * normal_part).normalize_or_zero();
-            let (uc, us) = (in_plane.dot(face.chord_b), in_plane.dot(face.span_b));
+            let CpShift { b, uc, us } = face.cp_shift(vc);
             for k in 0..n {
                 // the edge the air meets first leads
                 let kc = if uc >= 0.0 { k } else { n - 1 - k };

@@ -5,7 +5,7 @@ use std::sync::Arc;
 
 use glam::{Mat3, Vec3};
 
-use super::{cp_chord_fraction, Face, Kite, KiteShape, DAMPING_BOUND};
+use super::{CpShift, Face, Kite, KiteShape, DAMPING_BOUND};
 use crate::sim::aero::plate::{
     smoothstep, PlatePolar, SKIN_FRICTION_CD0, STALL_BLEND_DEG, VORTEX_ONSET_DEG,
 };
@@ -141,20 +141,9 @@ impl VlmState {
 /// mean 1 over the face's sensor columns that move the centre of pressure towards the upwind side
 /// edge in sideslip, for a face meeting the relative wind `vc` (body axes).
 fn span_weights(face: &Face, vc: Vec3, w_span: &mut [f32]) {
-    let n = face.n;
-    let speed = vc.length();
-    let normal_part = face.normal_b.dot(vc);
-    let sin_a = if speed > 1e-6 {
-        (normal_part / speed).abs().min(1.0)
-    } else {
-        0.0
-    };
-    let x_cp = cp_chord_fraction(sin_a.asin().to_degrees());
-    let b = ((x_cp - face.thin_cp) / (0.5 - face.thin_cp)).clamp(0.0, 1.0);
-    let in_plane = (vc - face.normal_b * normal_part).normalize_or_zero();
-    let us = in_plane.dot(face.span_b);
-    for (k, w) in w_span[..n].iter_mut().enumerate() {
-        let ks = if us >= 0.0 { k } else { n - 1 - k };
+    let CpShift { b, us, .. } = face.cp_shift(vc);
+    for (k, w) in w_span[..face.n].iter_mut().enumerate() {
+        let ks = if us >= 0.0 { k } else { face.n - 1 - k };
         *w = 1.0 + us.abs() * ((1.0 - b) * face.thin_w[ks] + b - 1.0);
     }
 }
