@@ -350,7 +350,6 @@ impl Advance<'_> {
             (Some((u, s_end, v_amb)), _) if x0.dot(u) < s_end => v_amb,
             (_, Some(b)) => match b.zone(x0) {
                 Zone::Interior => v0 + self.accels[i] * self.dts,
-                Zone::Outflow if b.outflow_own_velocity => b.outflow_velocity(v0),
                 Zone::Inflow | Zone::Lateral | Zone::Outflow => self
                     .wind_now
                     .expect("the box's step sets the wind")

@@ -72,8 +72,6 @@ pub(super) struct BoxFrame {
     pub buffer_m: f32,
     pub background_pa: f32,
     pub wind_speed_m_s: f32,
-    /// Whether the outflow buffer keeps the particles' own velocity (else the ambient wind's).
-    pub outflow_own_velocity: bool,
 }
 
 impl BoxFrame {
@@ -89,18 +87,6 @@ impl BoxFrame {
             Zone::Outflow
         } else {
             Zone::Interior
-        }
-    }
-
-    /// Velocity a particle of the outflow buffer moves at, from its own `v`.
-    #[inline(always)]
-    pub fn outflow_velocity(&self, v: Vec3) -> Vec3 {
-        let floor = 0.5 * self.wind_speed_m_s;
-        let vs = v.dot(self.u);
-        if vs < floor {
-            v + (floor - vs) * self.u
-        } else {
-            v
         }
     }
 }
@@ -125,7 +111,6 @@ impl SphWind {
                 * self.rest_density
                 * self.params.sound_speed_m_s.powi(2),
             wind_speed_m_s: v.dot(r.u).max(0.0),
-            outflow_own_velocity: false,
         })
     }
 
