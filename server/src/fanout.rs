@@ -10,22 +10,28 @@
 //! thread, or the room itself in tests) fills the frames in. A connection that reaches a
 //! pending frame waits for it ([`Frame::wait`]); the events queued after it wait behind it.
 //!
-//! The same three steps serve a process that keeps the groups' shown states itself (an edge
-//! relaying a room): [`SnapshotPlan::new`], a [`SnapshotPlan::frame`] per client, then
-//! [`EncodeJob::run`] wherever it likes; [`encode_payload`] and [`snapshot_message`] are the two
-//! encodings underneath.
+//! [`fan_out`] is the whole snapshot tick after the quantization, shared by a room serving its
+//! own clients (`RoomCore`, `kitefest serve`) and an edge serving a remote room's
+//! (`cluster::edge`): each client's group, the groups' shown states, one planned frame per
+//! client, the send-queue rules; the caller runs the returned job (here or on an encoder
+//! thread). The same code on the same states gives the same bytes in both processes.
+//! [`encode_payload`] and [`snapshot_message`] are the two encodings underneath.
 
 use std::collections::HashMap;
 use std::sync::{Arc, OnceLock};
 
 use bytes::Bytes;
+use glam::Vec3;
 use kitefest_protocol::codec::encode_server;
 use kitefest_protocol::delta;
-use kitefest_protocol::msg::{ServerMsg, Snapshot};
-use kitefest_protocol::quant::QuantKite;
-use kitefest_protocol::Tick;
+use kitefest_protocol::msg::{ErrorCode, ServerMsg, Snapshot, View};
+use kitefest_protocol::quant::{QuantKite, QuantRanges, QuantState};
+use kitefest_protocol::{KiteId, Tick};
 
-use crate::interest::{GroupId, Shown};
+use crate::config::Limits;
+use crate::interest::{GroupId, GroupKey, Interest, Shown, TickKites};
+use crate::metrics::RoomMetrics;
+use crate::room::{ClientLink, LinkError};
 
 /// One frame in a connection's send queue: bytes now, or a snapshot the encoder fills in.
 #[derive(Clone)]
@@ -270,6 +276,210 @@ pub fn snapshot_message(
         ack_input,
         payload: payload.to_vec(),
     })))
+}
+
+/// What the fan-out keeps of one client from one snapshot to the next.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Subscription {
+    /// Its interest group's key (kept while the viewpoint stays near the cell).
+    pub group_key: Option<GroupKey>,
+    /// The group state last queued to it, (group, tick): the baseline of its next snapshot.
+    pub last_queued: Baseline,
+    /// Snapshots in a row its full queue did not take.
+    pub dropped_in_row: u32,
+}
+
+/// A client as the fan-out sees it: a room's own ([`crate::room::RoomCore`]) or an edge's.
+pub trait Subscriber {
+    type Link: ClientLink;
+    /// Whether it is sent snapshots now (a held session is not).
+    fn live(&self) -> bool;
+    /// Its protocol version, own kite and view: its interest group.
+    fn viewpoint(&self) -> (u16, Option<KiteId>, Option<View>);
+    /// The last applied input of its pilot, echoed in its snapshots.
+    fn ack_input(&self) -> u32;
+    fn subscription(&mut self) -> (&mut Subscription, &mut Self::Link);
+}
+
+/// One snapshot tick's state as the room quantized it: its tick, the room's snapshot number
+/// (the interest groups' floor slots count it) and the state.
+pub struct TickState {
+    pub tick: Tick,
+    pub snapshot: u64,
+    pub state: QuantState,
+}
+
+/// What a snapshot tick's fan-out leaves to its caller.
+pub struct Fanned {
+    /// The encodings the queued frames wait for: run here or on another thread.
+    pub job: EncodeJob,
+    /// Indices (in the slice given) of the clients that are gone: closed, or kicked as too slow.
+    pub gone: Vec<usize>,
+}
+
+/// A snapshot tick after the quantization, for every client in `clients`: each live client's
+/// interest group ([`group_key`]), the groups' shown states of this tick, one frame per client
+/// (shared per baseline, group and input echo, [`SnapshotPlan`]) queued at once under the
+/// send-queue rules ([`queue_snapshot`]). Counts into `metrics` what it queued and dropped, and
+/// the payloads the job will encode.
+pub fn fan_out<S: Subscriber>(
+    interest: &mut Interest,
+    now: TickState,
+    ranges: &QuantRanges,
+    clients: &mut [S],
+    limits: &Limits,
+    metrics: &RoomMetrics,
+) -> Fanned {
+    let TickState {
+        tick,
+        snapshot,
+        state: q,
+    } = now;
+    let (wind_particles, sensor_forces) = (q.wind_particles, q.sensor_forces);
+    let kites = TickKites::new(q.kites, ranges);
+    // Each client's group: version 1 all in one; version 2 by viewpoint cell and own kite.
+    let centre = room_centre(&kites);
+    let mut used: Vec<GroupId> = Vec::with_capacity(clients.len());
+    let mut client_groups: Vec<Option<GroupId>> = Vec::with_capacity(clients.len());
+    for c in clients.iter_mut() {
+        if !c.live() {
+            client_groups.push(None);
+            continue;
+        }
+        let (version, kite, view) = c.viewpoint();
+        let (sub, _) = c.subscription();
+        let key = group_key(
+            interest,
+            &kites,
+            centre,
+            (version, kite, view, sub.group_key),
+        );
+        sub.group_key = Some(key);
+        let g = interest.group(key);
+        client_groups.push(Some(g));
+        used.push(g);
+    }
+    used.sort_unstable();
+    used.dedup();
+    interest.update(tick, snapshot, &kites, &used);
+    let mut plan = SnapshotPlan::new(
+        tick,
+        TickExtras {
+            wind_particles: wind_particles.into(),
+            sensor_forces: sensor_forces.into(),
+        },
+    );
+    let mut gone = Vec::new();
+    let mut queued_frames = 0usize;
+    for (i, (c, &g)) in clients.iter_mut().zip(&client_groups).enumerate() {
+        let Some(g) = g else {
+            continue;
+        };
+        let Some(target) = interest.shown(g, tick) else {
+            continue;
+        };
+        let (version, ack_input) = (c.viewpoint().0, c.ack_input());
+        let (sub, link) = c.subscription();
+        let baseline = sub
+            .last_queued
+            .and_then(|(bg, bt)| interest.shown(bg, bt).map(|s| ((bg, bt), s)));
+        let frame = plan.frame((g, target), baseline, version, ack_input);
+        match queue_snapshot(sub, link, frame, limits, metrics) {
+            Queued::Yes => sub.last_queued = Some((g, tick)),
+            Queued::Dropped => {}
+            Queued::Gone => gone.push(i),
+        }
+        queued_frames += limits.send_queue_frames.saturating_sub(link.free_slots());
+    }
+    metrics.queued_frames.set(queued_frames as i64);
+    metrics.interest_groups.set(interest.group_count() as i64);
+    metrics.snapshot_encodings.inc_by(plan.payloads() as u64);
+    Fanned {
+        job: plan.into_job(),
+        gone,
+    }
+}
+
+/// A client's interest group this snapshot, from its (protocol version, own kite, view, last
+/// group): version 1 in the one group of everything; version 2 by the cell of its viewpoint
+/// (its view's eye, else its own kite, else `centre`), kept while the viewpoint stays near
+/// the last group's cell.
+pub fn group_key(
+    interest: &Interest,
+    kites: &TickKites,
+    centre: Vec3,
+    (version, kite, view, last): (u16, Option<KiteId>, Option<View>, Option<GroupKey>),
+) -> GroupKey {
+    if version < 2 {
+        return GroupKey::Everything;
+    }
+    let own_pos = kite
+        .and_then(|k| kites.full.binary_search_by_key(&k, |q| q.id).ok())
+        .map(|i| kites.positions[i]);
+    let point = view
+        .map(|v| Vec3::from(v.eye))
+        .or(own_pos)
+        .unwrap_or(centre);
+    match last {
+        Some(k @ GroupKey::View { cell, own })
+            if own == kite && interest.near_cell(point, cell) =>
+        {
+            k
+        }
+        _ => GroupKey::View {
+            cell: interest.cell(point),
+            own: kite,
+        },
+    }
+}
+
+/// Centre of the kites' positions (the viewpoint of a spectator that told no view).
+pub fn room_centre(kites: &TickKites) -> Vec3 {
+    if kites.positions.is_empty() {
+        return Vec3::ZERO;
+    }
+    kites.positions.iter().copied().sum::<Vec3>() / kites.positions.len() as f32
+}
+
+enum Queued {
+    Yes,
+    Dropped,
+    Gone,
+}
+
+/// Queues a snapshot for a client, keeping `event_reserve_frames` of its queue for events; a
+/// client that has not read `max_dropped_in_row` snapshots is kicked as too slow. Returns
+/// whether it was queued, dropped or the client is gone.
+fn queue_snapshot<L: ClientLink>(
+    sub: &mut Subscription,
+    link: &mut L,
+    frame: Frame,
+    limits: &Limits,
+    metrics: &RoomMetrics,
+) -> Queued {
+    let sent = if link.free_slots() <= limits.event_reserve_frames {
+        Err(LinkError::Full)
+    } else {
+        link.try_send(frame)
+    };
+    match sent {
+        Ok(()) => {
+            sub.dropped_in_row = 0;
+            metrics.snapshots_queued.inc();
+            Queued::Yes
+        }
+        Err(LinkError::Full) => {
+            sub.dropped_in_row += 1;
+            metrics.snapshots_dropped.inc();
+            if sub.dropped_in_row > limits.max_dropped_in_row {
+                let why = format!("{} snapshots in a row not read", sub.dropped_in_row);
+                link.kick(ErrorCode::TooSlow, why);
+                return Queued::Gone;
+            }
+            Queued::Dropped
+        }
+        Err(LinkError::Closed) => Queued::Gone,
+    }
 }
 
 #[cfg(test)]

@@ -12,7 +12,9 @@
 //! 2. every kite on its *floor slot*: kite `id` on snapshots `n` with
 //!    `(n + id) % floor_every == 0` (5 Hz at the default rates), the same slots in every group,
 //!    so the groups' shown states share these records and a client moving between groups gets a
-//!    small delta;
+//!    small delta; `n` is the room's snapshot number (counted from the room's first snapshot,
+//!    and published with each state to the edges), so a group's refreshes are a function of
+//!    the room's states from the group's first snapshot on, whichever process makes them;
 //! 3. then the kites of highest accumulated priority (which grows faster the nearer a kite is),
 //!    while the estimated bytes stay within [`InterestConfig::budget_bytes`]; a refreshed kite's
 //!    accumulator goes back to 0.
@@ -125,8 +127,6 @@ pub struct Interest {
     ids: HashMap<GroupKey, GroupId>,
     groups: HashMap<GroupId, Group>,
     next_id: GroupId,
-    /// Snapshots made so far: the floor slots count them.
-    snapshots: u64,
     /// Work space of [`refresh`], kept between groups and snapshots (no allocation per group).
     scratch: Scratch,
 }
@@ -147,7 +147,6 @@ impl Interest {
             ids: HashMap::new(),
             groups: HashMap::new(),
             next_id: 1,
-            snapshots: 0,
             scratch: Scratch::default(),
         }
     }
@@ -211,11 +210,9 @@ impl Interest {
             .map(|(_, s)| s)
     }
 
-    /// Makes the shown state of tick `tick` for every group in `used`; groups unused for
-    /// `history` snapshots are dropped.
-    pub fn update(&mut self, tick: Tick, kites: &TickKites, used: &[GroupId]) {
-        let n = self.snapshots;
-        self.snapshots += 1;
+    /// Makes the shown state of tick `tick`, the room's snapshot number `n` (its floor slots),
+    /// for every group in `used`; groups unused for `history` snapshots are dropped.
+    pub fn update(&mut self, tick: Tick, n: u64, kites: &TickKites, used: &[GroupId]) {
         for id in used {
             let Some(g) = self.groups.get_mut(id) else {
                 continue;

@@ -23,17 +23,17 @@ use std::sync::Arc;
 use bytes::Bytes;
 use glam::Vec3;
 use kitefest_protocol::codec::encode_server;
-use kitefest_protocol::delta;
 use kitefest_protocol::msg::{
-    ErrorCode, Event, Input, KiteInfo, PilotStatus, Role, RoomInfo, RoomListing, ServerMsg,
-    Snapshot, View, Welcome,
+    ErrorCode, Event, Input, KiteInfo, PilotStatus, Role, RoomInfo, RoomListing, ServerMsg, View,
+    Welcome,
 };
-use kitefest_protocol::quant::{QuantKite, QuantRanges, QuantState};
+use kitefest_protocol::quant::{QuantRanges, QuantState};
 use kitefest_protocol::{KiteId, PlayerId, Tick};
-use std::collections::HashMap;
 
-use crate::fanout::{EncodeJob, EncodeReport, Frame, SnapshotPlan, TickExtras};
-use crate::interest::{GroupId, GroupKey, Interest, InterestConfig, Shown, TickKites};
+use crate::fanout::{
+    fan_out, EncodeJob, EncodeReport, Fanned, Frame, Subscriber, Subscription, TickState,
+};
+use crate::interest::{Interest, InterestConfig};
 
 use crate::config::Limits;
 use crate::metrics::RoomMetrics;
@@ -62,9 +62,14 @@ pub enum LinkError {
 /// sends each snapshot tick's quantized state and its events, instead of encoding snapshots
 /// for clients of its own: the edges encode them for theirs.
 pub trait RemoteSink: Send {
-    /// The quantized state of snapshot tick `tick`, with every live pilot connection's last
-    /// applied input sequence (the snapshots' `ack_input`).
-    fn state(&mut self, tick: Tick, state: QuantState, acks: Vec<(PlayerId, u32)>);
+    /// The quantized state of snapshot tick `tick`, the room's snapshot number `snapshot`
+    /// (0 for its first), with every live pilot connection's last applied input sequence (the
+    /// snapshots' `ack_input`).
+    fn state(&mut self, tick: Tick, snapshot: u64, state: QuantState, acks: Vec<(PlayerId, u32)>);
+    /// Connection `conn` was admitted (a welcome was made) between the last messages sent and
+    /// the next: the welcome is consistent with what was sent before, the events sent after
+    /// are the client's.
+    fn joined(&mut self, _conn: PlayerId) {}
     /// Events of tick `tick`.
     fn events(&mut self, tick: Tick, events: Vec<Event>);
 }
@@ -148,10 +153,8 @@ struct Client<L> {
     version: u16,
     /// Its camera (version 2), if it told it.
     view: Option<View>,
-    /// Its interest group's key (kept while the viewpoint stays near the cell).
-    group_key: Option<GroupKey>,
-    /// The group state last queued to it, (group, tick): the baseline of its next snapshot.
-    last_queued: Option<(GroupId, Tick)>,
+    /// Its interest group, baseline and dropped snapshots ([`crate::fanout`]).
+    sub: Subscription,
     /// Latest input; held until the next one (a hand target and a reel rate are states).
     input: PilotInput,
     /// A tug applies at one tick only.
@@ -159,7 +162,6 @@ struct Client<L> {
     seq_received: u32,
     /// Echoed in snapshots for input-to-effect latency.
     seq_applied: u32,
-    dropped_in_row: u32,
 }
 
 struct ServerKite {
@@ -195,6 +197,8 @@ pub struct RoomCore<L> {
     /// World steps per room tick (the scene's `dt_s` divides the tick exactly).
     substeps: u32,
     tick: Tick,
+    /// Snapshots made so far: the next one's number (the interest groups' floor slots).
+    snapshots: u64,
     /// Fraction of a snapshot owed; a snapshot goes out whenever it reaches one.
     snapshot_due: f32,
     ranges: QuantRanges,
@@ -227,6 +231,7 @@ impl<L: ClientLink> RoomCore<L> {
             world,
             substeps,
             tick: 0,
+            snapshots: 0,
             // The first tick sends a snapshot, then one every tick_hz / snapshot_hz ticks.
             snapshot_due: 1.0 - setup.snapshot_hz / setup.tick_hz,
             ranges: QuantRanges::default(),
@@ -300,6 +305,15 @@ impl<L: ClientLink> RoomCore<L> {
 
     /// Admits a client, or says why not. A pilot gets its kite at once.
     pub fn join(&mut self, req: JoinRequest<L>) -> Result<Welcome, Refusal> {
+        let conn = req.player_id;
+        let joined = self.admit(req);
+        if let (Ok(_), Some(sink)) = (&joined, &mut self.remote) {
+            sink.joined(conn);
+        }
+        joined
+    }
+
+    fn admit(&mut self, req: JoinRequest<L>) -> Result<Welcome, Refusal> {
         let metrics = self.metrics.clone();
         let refuse = move |code, message: String| {
             metrics.joins_refused.inc();
@@ -418,13 +432,11 @@ impl<L: ClientLink> RoomCore<L> {
             acked: None,
             version: req.version,
             view: None,
-            group_key: None,
-            last_queued: None,
+            sub: Subscription::default(),
             input: PilotInput::default(),
             tug_pending: 0.0,
             seq_received: 0,
             seq_applied: 0,
-            dropped_in_row: 0,
         });
         if let Some(id) = kite {
             if self.setup.policy == PilotPolicy::NewKite {
@@ -490,12 +502,12 @@ impl<L: ClientLink> RoomCore<L> {
         // The new connection has no baseline: it starts from a keyframe. The session keeps
         // its camera and interest group; the stream is in the version of the new hello.
         c.acked = None;
-        c.last_queued = None;
+        c.sub.last_queued = None;
         c.version = req.version;
         if c.version < 2 {
             c.view = None;
         }
-        c.dropped_in_row = 0;
+        c.sub.dropped_in_row = 0;
         let (id, kite, name) = (c.id, c.kite, c.name.clone());
         if was_held {
             if let Some(kite_id) = kite {
@@ -550,7 +562,7 @@ impl<L: ClientLink> RoomCore<L> {
             Some(kite_id) if c.token.is_some() && grace_ticks > 0 => {
                 c.held_until = Some(self.tick + grace_ticks);
                 c.acked = None;
-                c.last_queued = None;
+                c.sub.last_queued = None;
                 self.events.push(Event::PilotStatus {
                     kite_id,
                     status: PilotStatus::Reconnecting,
@@ -735,6 +747,8 @@ impl<L: ClientLink> RoomCore<L> {
             limits.max_sensor_forces,
         );
         let q = snapshot_codec::quantize(&state, &self.ranges);
+        let snapshot = self.snapshots;
+        self.snapshots += 1;
         if let Some(sink) = &mut self.remote {
             let acks = self
                 .clients
@@ -742,74 +756,27 @@ impl<L: ClientLink> RoomCore<L> {
                 .filter(|c| c.kite.is_some() && c.held_until.is_none())
                 .map(|c| (c.conn, c.seq_applied))
                 .collect();
-            sink.state(self.tick, q, acks);
+            sink.state(self.tick, snapshot, q, acks);
             let cpu = crate::room_runner::thread_cpu_time().saturating_sub(cpu0);
             self.metrics
                 .snapshot_send_cpu_ns
                 .inc_by(cpu.as_nanos() as u64);
             return;
         }
-        let (wind_particles, sensor_forces) = (q.wind_particles, q.sensor_forces);
-        let kites = TickKites::new(q.kites, &self.ranges);
-        // Each client's group: version 1 all in one; version 2 by viewpoint cell and own kite.
-        let centre = room_centre(&kites);
-        let mut used: Vec<GroupId> = Vec::with_capacity(self.clients.len());
-        let mut client_groups: Vec<Option<GroupId>> = Vec::with_capacity(self.clients.len());
-        for c in &mut self.clients {
-            // A held session is sent nothing until it is resumed.
-            if c.held_until.is_some() {
-                client_groups.push(None);
-                continue;
-            }
-            let key = group_key(
-                &self.interest,
-                &kites,
-                centre,
-                (c.version, c.kite, c.view, c.group_key),
-            );
-            c.group_key = Some(key);
-            let g = self.interest.group(key);
-            client_groups.push(Some(g));
-            used.push(g);
-        }
-        used.sort_unstable();
-        used.dedup();
-        self.interest.update(self.tick, &kites, &used);
-        let mut plan = SnapshotPlan::new(
-            self.tick,
-            TickExtras {
-                wind_particles: wind_particles.into(),
-                sensor_forces: sensor_forces.into(),
-            },
+        let now = TickState {
+            tick: self.tick,
+            snapshot,
+            state: q,
+        };
+        let Fanned { job, gone } = fan_out(
+            &mut self.interest,
+            now,
+            &self.ranges,
+            &mut self.clients,
+            limits,
+            &self.metrics,
         );
-        let mut gone = Vec::new();
-        let mut queued_frames = 0usize;
-        for (c, &g) in self.clients.iter_mut().zip(&client_groups) {
-            let Some(g) = g else {
-                continue;
-            };
-            let Some(target) = self.interest.shown(g, self.tick) else {
-                continue;
-            };
-            let baseline = c
-                .last_queued
-                .and_then(|(bg, bt)| self.interest.shown(bg, bt).map(|s| ((bg, bt), s)));
-            let frame = plan.frame((g, target), baseline, c.version, c.seq_applied);
-            match queue_snapshot(c, frame, limits, &self.metrics) {
-                Queued::Yes => c.last_queued = Some((g, self.tick)),
-                Queued::Dropped => {}
-                Queued::Gone => gone.push(c.id),
-            }
-            queued_frames += limits.send_queue_frames.saturating_sub(c.link.free_slots());
-        }
-        self.metrics.queued_frames.set(queued_frames as i64);
-        self.metrics
-            .interest_groups
-            .set(self.interest.group_count() as i64);
-        self.metrics
-            .snapshot_encodings
-            .inc_by(plan.payloads() as u64);
-        let job = plan.into_job();
+        let gone: Vec<PlayerId> = gone.into_iter().map(|i| self.clients[i].id).collect();
         if self.encode_elsewhere {
             // A caller that ticked twice without taking the first job: run it, so that no
             // queued frame is left unfilled.
@@ -975,47 +942,6 @@ fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
     a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
 }
 
-/// A client's interest group this snapshot, from its (protocol version, own kite, view, last
-/// group): version 1 in the one group of everything; version 2 by the cell of its viewpoint
-/// (its view's eye, else its own kite, else `centre`), kept while the viewpoint stays near
-/// the last group's cell. Shared with the edge processes ([`crate::cluster`]).
-pub(crate) fn group_key(
-    interest: &Interest,
-    kites: &TickKites,
-    centre: Vec3,
-    (version, kite, view, last): (u16, Option<KiteId>, Option<View>, Option<GroupKey>),
-) -> GroupKey {
-    if version < 2 {
-        return GroupKey::Everything;
-    }
-    let own_pos = kite
-        .and_then(|k| kites.full.binary_search_by_key(&k, |q| q.id).ok())
-        .map(|i| kites.positions[i]);
-    let point = view
-        .map(|v| Vec3::from(v.eye))
-        .or(own_pos)
-        .unwrap_or(centre);
-    match last {
-        Some(k @ GroupKey::View { cell, own })
-            if own == kite && interest.near_cell(point, cell) =>
-        {
-            k
-        }
-        _ => GroupKey::View {
-            cell: interest.cell(point),
-            own: kite,
-        },
-    }
-}
-
-/// Centre of the kites' positions (the viewpoint of a spectator that told no view).
-pub(crate) fn room_centre(kites: &TickKites) -> Vec3 {
-    if kites.positions.is_empty() {
-        return Vec3::ZERO;
-    }
-    kites.positions.iter().copied().sum::<Vec3>() / kites.positions.len() as f32
-}
-
 /// Runs a tick's encodings here and counts their CPU time.
 pub fn run_encode_job(job: EncodeJob, metrics: &RoomMetrics) -> EncodeReport {
     let cpu0 = crate::room_runner::thread_cpu_time();
@@ -1025,119 +951,19 @@ pub fn run_encode_job(job: EncodeJob, metrics: &RoomMetrics) -> EncodeReport {
     report
 }
 
-/// A client's baseline: the (group, tick) state last queued to it; none: a keyframe.
-pub(crate) type Baseline = Option<(GroupId, Tick)>;
-
-/// The snapshot messages of one tick: one payload per (baseline, group), one message per
-/// (baseline, group, input echo), each encoded once and shared by every client that needs it.
-pub(crate) struct SnapshotCache<'a> {
-    wind_particles: &'a [[i32; 3]],
-    sensor_forces: &'a [([i32; 3], [i32; 3])],
-    payloads: HashMap<(Baseline, GroupId), Bytes>,
-    frames: HashMap<(Baseline, GroupId, u32), Bytes>,
-}
-
-impl<'a> SnapshotCache<'a> {
-    pub(crate) fn new(
-        wind_particles: &'a [[i32; 3]],
-        sensor_forces: &'a [([i32; 3], [i32; 3])],
-    ) -> Self {
-        SnapshotCache {
-            wind_particles,
-            sensor_forces,
-            payloads: HashMap::new(),
-            frames: HashMap::new(),
-        }
+impl<L: ClientLink> Subscriber for Client<L> {
+    type Link = L;
+    fn live(&self) -> bool {
+        // A held session is sent nothing until it is resumed.
+        self.held_until.is_none()
     }
-
-    /// The message for a client of group `target` on `baseline` (none: a keyframe) whose last
-    /// applied input is `ack_input`, encoded on first use; version-1 clients get payload
-    /// version 1 (they are all in the one group that shows every kite).
-    pub(crate) fn frame(
-        &mut self,
-        tick: Tick,
-        (group, target): (GroupId, &Shown),
-        baseline: Option<((GroupId, Tick), &Shown)>,
-        version: u16,
-        ack_input: u32,
-        metrics: &RoomMetrics,
-    ) -> Bytes {
-        let base_key = baseline.map(|(k, _)| k);
-        let key = (base_key, group, ack_input);
-        if let Some(f) = self.frames.get(&key) {
-            return f.clone();
-        }
-        let payload = match self.payloads.get(&(base_key, group)) {
-            Some(p) => p.clone(),
-            None => {
-                let t: Vec<&QuantKite> = target.iter().map(|k| k.as_ref()).collect();
-                let b: Option<Vec<&QuantKite>> =
-                    baseline.map(|(_, s)| s.iter().map(|k| k.as_ref()).collect());
-                let encode = if version < 2 {
-                    delta::encode_v1
-                } else {
-                    delta::encode_v2
-                };
-                let p = Bytes::from(encode(
-                    &t,
-                    b.as_deref(),
-                    self.wind_particles,
-                    self.sensor_forces,
-                ));
-                metrics.snapshot_encodings.inc();
-                self.payloads.insert((base_key, group), p.clone());
-                p
-            }
-        };
-        let msg = ServerMsg::Snapshot(Snapshot {
-            tick,
-            baseline: base_key.map_or(tick, |(_, t)| t),
-            keyframe: base_key.is_none(),
-            ack_input,
-            payload: payload.to_vec(),
-        });
-        let f = Bytes::from(encode_server(&msg));
-        self.frames.insert(key, f.clone());
-        f
+    fn viewpoint(&self) -> (u16, Option<KiteId>, Option<View>) {
+        (self.version, self.kite, self.view)
     }
-}
-
-enum Queued {
-    Yes,
-    Dropped,
-    Gone,
-}
-
-/// Queues a snapshot for a client, keeping `event_reserve_frames` of its queue for events; a
-/// client that has not read `max_dropped_in_row` snapshots is kicked as too slow. Returns
-/// whether it was queued, dropped or the client is gone.
-fn queue_snapshot<L: ClientLink>(
-    c: &mut Client<L>,
-    frame: Frame,
-    limits: &Limits,
-    metrics: &RoomMetrics,
-) -> Queued {
-    let sent = if c.link.free_slots() <= limits.event_reserve_frames {
-        Err(LinkError::Full)
-    } else {
-        c.link.try_send(frame)
-    };
-    match sent {
-        Ok(()) => {
-            c.dropped_in_row = 0;
-            metrics.snapshots_queued.inc();
-            Queued::Yes
-        }
-        Err(LinkError::Full) => {
-            c.dropped_in_row += 1;
-            metrics.snapshots_dropped.inc();
-            if c.dropped_in_row > limits.max_dropped_in_row {
-                let why = format!("{} snapshots in a row not read", c.dropped_in_row);
-                c.link.kick(ErrorCode::TooSlow, why);
-                return Queued::Gone;
-            }
-            Queued::Dropped
-        }
-        Err(LinkError::Closed) => Queued::Gone,
+    fn ack_input(&self) -> u32 {
+        self.seq_applied
+    }
+    fn subscription(&mut self) -> (&mut Subscription, &mut L) {
+        (&mut self.sub, &mut self.link)
     }
 }

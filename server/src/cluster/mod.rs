@@ -5,9 +5,9 @@
 //! each snapshot tick it publishes the quantized state once (not per-client bytes) and each
 //! tick's events once. An edge serves `/`, `/ws`, `/healthz` and `/metrics`, keeps each room's
 //! interest groups and their shown states (the snapshot history), and encodes snapshots per
-//! baseline and group for its own clients with the room's own code (`room::SnapshotCache`,
-//! `room::group_key`), so a client sees the same protocol and the same bytes as from
-//! `kitefest serve`. Joins go to the room by request-reply, inputs by publish.
+//! baseline and group for its own clients with the room's own code ([`mirror::MirrorCore`]
+//! runs [`crate::fanout::fan_out`]), so a client sees the same protocol and the same bytes as
+//! from `kitefest serve`. Joins go to the room by request-reply, inputs by publish.
 //!
 //! Subjects, `<room>` a room name:
 //!
@@ -30,6 +30,9 @@
 
 pub mod agones;
 pub mod edge;
+pub mod mirror;
+#[cfg(test)]
+mod mirror_tests;
 pub mod room_host;
 
 use std::time::Duration;
@@ -71,6 +74,9 @@ pub struct StateMsg {
     pub epoch: u64,
     pub seq: u64,
     pub tick: Tick,
+    /// The room's snapshot number (0 for its first): the interest groups' floor slots count
+    /// it, so an edge's refreshes are those of `kitefest serve` for the same states.
+    pub snapshot: u64,
     pub state: QuantState,
     /// (connection, last applied input sequence) of every live pilot: the `ack_input` of its
     /// snapshots.
@@ -110,10 +116,13 @@ pub struct JoinMsg {
 #[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub enum JoinReply {
-    /// `conn` names the connection in every later [`EdgeMsg`] and [`KickMsg`].
+    /// `conn` names the connection in every later [`EdgeMsg`] and [`KickMsg`]; the welcome
+    /// was made before the room's message `seq` of `epoch` (the client's events start there).
     Welcome {
         conn: PlayerId,
         welcome: Welcome,
+        epoch: u64,
+        seq: u64,
     },
     Refused {
         code: ErrorCode,

@@ -50,7 +50,13 @@ struct NatsSink {
     seq: u64,
     tx: mpsc::Sender<(String, Bytes)>,
     stats: Arc<HostStats>,
+    /// Where each welcome was made in this room's stream, `(epoch, seq)`, until its join's
+    /// reply takes it ([`RoomHost`]'s `join_at`).
+    join_at: JoinSeqs,
 }
+
+/// Per connection, the `(epoch, seq)` of the room's next message when its welcome was made.
+pub(crate) type JoinSeqs = Arc<Mutex<HashMap<PlayerId, (u64, u64)>>>;
 
 impl NatsSink {
     fn send(&mut self, subject: String, bytes: Vec<u8>) {
@@ -61,11 +67,12 @@ impl NatsSink {
 }
 
 impl RemoteSink for NatsSink {
-    fn state(&mut self, tick: Tick, state: QuantState, acks: Vec<(PlayerId, u32)>) {
+    fn state(&mut self, tick: Tick, snapshot: u64, state: QuantState, acks: Vec<(PlayerId, u32)>) {
         let msg = StateMsg {
             epoch: self.epoch,
             seq: self.seq,
             tick,
+            snapshot,
             state,
             acks,
         };
@@ -94,6 +101,34 @@ impl RemoteSink for NatsSink {
             .fetch_add(bytes.len() as u64, Ordering::Relaxed);
         self.send(self.events_subject.clone(), bytes);
     }
+
+    fn joined(&mut self, conn: PlayerId) {
+        self.join_at
+            .lock()
+            .expect("join seqs")
+            .insert(conn, (self.epoch, self.seq));
+    }
+}
+
+/// A room's NATS sink whose messages go to `tx` as `(subject, bytes)` (tests: the room's
+/// stream without a NATS server).
+#[cfg(test)]
+pub(crate) fn test_sink(
+    room: &str,
+    epoch: u64,
+    tx: mpsc::Sender<(String, Bytes)>,
+) -> (Box<dyn RemoteSink>, JoinSeqs) {
+    let join_at: JoinSeqs = Arc::default();
+    let sink = NatsSink {
+        state_subject: state_subject(room),
+        events_subject: events_subject(room),
+        epoch,
+        seq: 0,
+        tx,
+        stats: Arc::default(),
+        join_at: join_at.clone(),
+    };
+    (Box::new(sink), join_at)
 }
 
 /// A remote connection: its room and edge.
@@ -109,6 +144,7 @@ pub struct RoomHost {
     nats: async_nats::Client,
     conns: Arc<Mutex<HashMap<PlayerId, Remote>>>,
     edges_seen: Arc<Mutex<HashMap<String, Instant>>>,
+    join_at: JoinSeqs,
     /// Rooms this process hosts (it answers their joins).
     pub hosted: Vec<String>,
 }
@@ -132,6 +168,8 @@ impl RoomHost {
             }
         });
         let sink_stats = stats.clone();
+        let join_at: JoinSeqs = Arc::default();
+        let sink_joins = join_at.clone();
         let backend = Backend::Remote(Arc::new(move |room: &str| {
             Box::new(NatsSink {
                 state_subject: state_subject(room),
@@ -140,6 +178,7 @@ impl RoomHost {
                 seq: 0,
                 tx: tx.clone(),
                 stats: sink_stats.clone(),
+                join_at: sink_joins.clone(),
             }) as Box<dyn RemoteSink>
         }));
         let rooms = Arc::new(Rooms::with_backend(Arc::new(config), backend));
@@ -158,6 +197,7 @@ impl RoomHost {
             nats,
             conns: Arc::new(Mutex::new(HashMap::new())),
             edges_seen: Arc::new(Mutex::new(HashMap::new())),
+            join_at,
             hosted,
         });
         for room in host.hosted.clone() {
@@ -299,7 +339,19 @@ impl RoomHost {
                     },
                 );
                 tokio::spawn(self.clone().watch_kick(room.to_string(), conn, kick_rx));
-                JoinReply::Welcome { conn, welcome }
+                // Made by the room thread as it admitted the client (`RemoteSink::joined`).
+                let (epoch, seq) = self
+                    .join_at
+                    .lock()
+                    .expect("join seqs")
+                    .remove(&conn)
+                    .unwrap_or((0, 0));
+                JoinReply::Welcome {
+                    conn,
+                    welcome,
+                    epoch,
+                    seq,
+                }
             }
             Ok(Err(r)) => refused(r.code, r.message),
             Err(_) => refused(ErrorCode::Busy, format!("room `{room}` stopped; retry")),
