@@ -11,26 +11,29 @@
 mod server_support;
 
 use std::collections::HashMap;
-use std::hash::{Hash, Hasher};
+use std::hash::Hasher;
 use std::io::{BufRead, BufReader};
 use std::net::TcpStream as StdTcp;
 use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use futures_util::SinkExt;
 use kitefest_protocol::client_state::SnapshotDecoder;
+use kitefest_protocol::codec::encode_client;
 use kitefest_protocol::msg::{ClientMsg, Input, Role, ServerMsg};
 use kitefest_protocol::quant::WorldState;
 use kitefest_protocol::{KiteId, Tick};
 use server_support::{hello, next, send, Got, Ws, DEADLINE, FESTIVAL_SCENE};
+use tokio_tungstenite::tungstenite::Message;
 
-/// Clients per edge in the test (three edges). `KITEFEST_CLUSTER_CLIENTS` sets another count
-/// (the 300 bots: 100).
-fn clients_per_edge() -> usize {
+/// Background spectators in the test, spread over the three edges (the 300 bots);
+/// `KITEFEST_CLUSTER_CLIENTS` sets another count.
+fn background_clients() -> usize {
     std::env::var("KITEFEST_CLUSTER_CLIENTS")
         .ok()
         .and_then(|v| v.parse().ok())
-        .unwrap_or(10)
+        .unwrap_or(300)
 }
 
 /// A child process killed when dropped.
@@ -118,10 +121,27 @@ fn start_kitefest(sub: &str, flags: &[&str]) -> (Proc, String) {
     )
 }
 
-/// A hash of a decoded state: every field, floats by their bits (their debug form is exact).
+/// A hash of a decoded state: every field, floats by their bits (each is a quantized value
+/// times its step, so equal bits are equal quantized fields).
 fn state_hash(s: &WorldState) -> u64 {
     let mut h = std::collections::hash_map::DefaultHasher::new();
-    format!("{s:?}").hash(&mut h);
+    let mut floats = |v: &[f32]| v.iter().for_each(|x| h.write_u32(x.to_bits()));
+    for k in &s.kites {
+        floats(&[k.id as f32]);
+        floats(&k.position);
+        floats(&k.orientation);
+        floats(&[k.line_length_m, k.tension_hand_n]);
+        floats(&k.hand);
+        k.line.iter().for_each(|p| floats(p));
+        for t in &k.tails {
+            t.iter().for_each(|p| floats(p));
+        }
+    }
+    s.wind_particles.iter().for_each(|p| floats(p));
+    for (p, f) in &s.sensor_forces {
+        floats(p);
+        floats(f);
+    }
     h.finish()
 }
 
@@ -169,20 +189,31 @@ async fn join(addr: &str, hello: ClientMsg) -> Client {
     }
 }
 
-/// What a client read next: a decoded snapshot (tick, ack_input, state), or the end.
-enum Read {
-    Snap(Tick, u32, WorldState),
+/// What a client read next: a decoded snapshot (tick, ack_input, what of its state the reader
+/// keeps), or the end.
+enum Read<T = WorldState> {
+    Snap(Tick, u32, T),
     Ended(String),
 }
 
 impl Client {
     async fn read(&mut self, wait: Duration) -> Read {
+        self.read_with(wait, WorldState::clone).await
+    }
+
+    /// Reads the next snapshot, keeping `keep` of its decoded state.
+    async fn read_with<T>(&mut self, wait: Duration, keep: fn(&WorldState) -> T) -> Read<T> {
         loop {
             match next(&mut self.ws, wait).await {
                 Got::Msg(ServerMsg::Snapshot(s)) => {
-                    let state = self.decoder.apply(&s).expect("snapshot decodes").clone();
-                    send(&mut self.ws, &ClientMsg::Ack { tick: s.tick }).await;
-                    return Read::Snap(s.tick, s.ack_input, state);
+                    let kept = keep(self.decoder.apply(&s).expect("snapshot decodes"));
+                    // The connection may end under the ack (its edge was killed): then the
+                    // next read tells it.
+                    let ack = encode_client(&ClientMsg::Ack { tick: s.tick });
+                    if let Err(e) = self.ws.send(Message::Binary(ack.into())).await {
+                        return Read::Ended(format!("ack not sent: {e}"));
+                    }
+                    return Read::Snap(s.tick, s.ack_input, kept);
                 }
                 Got::Msg(ServerMsg::Events { events, .. }) => self.decoder.on_events(&events),
                 Got::Msg(_) => {}
@@ -227,6 +258,20 @@ async fn first_after(c: &mut Client, after: Tick, since: Instant) -> (Tick, Worl
     }
 }
 
+/// The value of a series of the `/metrics` of the process at `addr`.
+async fn metric(addr: &str, series: &str) -> f64 {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let mut s = tokio::net::TcpStream::connect(addr).await.expect("connect");
+    let req = format!("GET /metrics HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n");
+    s.write_all(req.as_bytes()).await.expect("write");
+    let mut buf = Vec::new();
+    s.read_to_end(&mut buf).await.expect("read");
+    let text = String::from_utf8_lossy(&buf).to_string();
+    text.lines()
+        .find_map(|l| l.strip_prefix(series).and_then(|v| v.trim().parse().ok()))
+        .unwrap_or_else(|| panic!("no series {series} in the /metrics of {addr}"))
+}
+
 fn hand_of(s: &WorldState, kite: KiteId) -> Option<[f32; 3]> {
     s.kites.iter().find(|k| k.id == kite).map(|k| k.hand)
 }
@@ -248,9 +293,9 @@ fn spawn_reader(
     let (s, e) = (seen.clone(), ended.clone());
     let task = tokio::spawn(async move {
         loop {
-            match c.read(Duration::from_secs(30)).await {
-                Read::Snap(t, _, state) => {
-                    s.lock().unwrap().insert(t, state_hash(&state));
+            match c.read_with(Duration::from_secs(30), state_hash).await {
+                Read::Snap(t, _, hash) => {
+                    s.lock().unwrap().insert(t, hash);
                 }
                 Read::Ended(why) => {
                     *e.lock().unwrap() = Some(why);
@@ -295,18 +340,18 @@ async fn a_room_process_three_edges_and_nats() {
 
     // Version-1 spectators (every kite, full detail) spread over the edges, and one pilot on
     // edge 1 and a version-2 spectator on edge 3.
-    let n = clients_per_edge();
+    let total = background_clients();
     let mut readers = Vec::new();
-    for (e, (_, addr)) in edges.iter().enumerate() {
-        for i in 0..n {
-            let c = join(
-                addr,
-                hello_v(1, Role::Spectator, &format!("s{e}-{i}"), None),
-            )
-            .await;
-            readers.push((e, spawn_reader(c)));
-        }
+    for i in 0..total {
+        let (e, addr) = (i % 3, &edges[i % 3].1);
+        let c = join(
+            addr,
+            hello_v(1, Role::Spectator, &format!("s{e}-{i}"), None),
+        )
+        .await;
+        readers.push((e, spawn_reader(c)));
     }
+    let on_edge_2 = readers.iter().filter(|(e, _)| *e == 1).count();
     let mut pilot = join(&edges[0].1, hello_v(2, Role::Pilot, "ada", None)).await;
     let kite = pilot.decoder.welcome().kite_id.expect("a pilot's kite");
     let pilot_player = pilot.decoder.welcome().player_id;
@@ -358,6 +403,28 @@ async fn a_room_process_three_edges_and_nats() {
         compared.len(),
         readers.len()
     );
+
+    // Each edge's /metrics: a histogram of its snapshot ticks' CPU time and one of the state
+    // messages' lag, one observation per state that became snapshots (60 snapshots read here).
+    for (_, addr) in &edges {
+        for series in [
+            "kitefest_edge_snapshot_cpu_seconds_count{room=\"festival\"}",
+            "kitefest_edge_state_lag_seconds_count{room=\"festival\"}",
+        ] {
+            let n = metric(addr, series).await;
+            assert!(n >= 30.0, "{addr}: {series} {n}");
+        }
+        let mean = |name: &'static str| async move {
+            let label = "{room=\"festival\"}";
+            metric(addr, &format!("{name}_sum{label}")).await
+                / metric(addr, &format!("{name}_count{label}")).await
+        };
+        eprintln!(
+            "edge {addr}: mean snapshot tick CPU {:.3} ms, mean state lag {:.3} ms",
+            1e3 * mean("kitefest_edge_snapshot_cpu_seconds").await,
+            1e3 * mean("kitefest_edge_state_lag_seconds").await
+        );
+    }
 
     // 2. The pilot on edge 1 moves its hand 4 m across; the spectator on edge 3 sees it.
     let before = hand_of(&last.2, kite).expect("own kite");
@@ -424,7 +491,7 @@ async fn a_room_process_three_edges_and_nats() {
             .filter(|(_, (_, ended, _))| ended.lock().unwrap().is_some())
             .map(|(e, _)| *e)
             .collect();
-        if dead.len() == n {
+        if dead.len() == on_edge_2 {
             assert!(
                 dead.iter().all(|&e| e == 1),
                 "clients of other edges dropped: {dead:?}"
@@ -457,19 +524,29 @@ async fn a_room_process_three_edges_and_nats() {
     // The other edges' clients still read, and the first pilot still steers from edge 1.
     let (t1, _, _) = pilot.snap().await;
     let (t3, _, _) = watcher.snap().await;
-    eprintln!("edge 2 killed: {n} clients dropped, pilot resumed on edge 3 at tick {t}; edges 1 and 3 at ticks {t1}, {t3}");
+    eprintln!("edge 2 killed: {on_edge_2} clients dropped, pilot resumed on edge 3 at tick {t}; edges 1 and 3 at ticks {t1}, {t3}");
 
     // 4. NATS dies and comes back on the same port: the room keeps its state (same session,
     // same kite, ticks go on), the edges resume within 5 s of its return.
-    let (t_before, _, s_before) = pilot.snap().await;
+    // From a state at least as new as the resumed pilot's (the others' queues may still hold
+    // snapshots from before its resume), all three read at once.
+    let now = Instant::now();
+    let ((t_before, s_before, _), _, _) = tokio::join!(
+        first_after(&mut pilot, t, now),
+        first_after(&mut watcher, t, now),
+        first_after(&mut resumed, t, now)
+    );
     let kites_before: Vec<KiteId> = s_before.kites.iter().map(|k| k.id).collect();
     std::mem::replace(&mut nats, start_nats_placeholder()).kill();
     // The outage lasts 2 s; meanwhile both clients read what their edges still send (a client
     // left unread for a second or two is closed as too slow).
     let outage_end = Instant::now() + Duration::from_secs(2);
+    // The resumed pilot is read too: closed as too slow, its session would be held and its
+    // kite gone once the grace runs out, and the kites would differ for that.
     tokio::join!(
         read_until(&mut pilot, outage_end),
-        read_until(&mut watcher, outage_end)
+        read_until(&mut watcher, outage_end),
+        read_until(&mut resumed, outage_end)
     );
     nats = start_nats(&nats_bin, port);
     let back = Instant::now();
@@ -479,9 +556,10 @@ async fn a_room_process_three_edges_and_nats() {
     // as too slow by its edge (31 snapshots, about a second, on a loaded machine).
     let outage_ticks = (2.0 * tick_hz) as u64;
     let after = t_before + outage_ticks;
-    let (p, w) = tokio::join!(
+    let (p, w, _) = tokio::join!(
         first_after(&mut pilot, after, back),
-        first_after(&mut watcher, after, back)
+        first_after(&mut watcher, after, back),
+        first_after(&mut resumed, after, back)
     );
     let mut resumed_on = Vec::new();
     for (t, s, d) in [p, w] {

@@ -26,6 +26,12 @@ pub const TICK_BUCKETS_S: [f64; 12] = [
     0.00025, 0.0005, 0.001, 0.002, 0.004, 0.006, 0.008, 0.012, 0.016, 0.033, 0.066, 0.25,
 ];
 
+/// Upper bounds of the edge's state-lag histogram buckets, seconds: from a loopback NATS
+/// (about 0.1 ms) to a room process whose states queue behind a reconnection.
+pub const LAG_BUCKETS_S: [f64; 12] = [
+    0.0001, 0.00025, 0.0005, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.5, 2.0,
+];
+
 /// Ticks over which the rolling quantiles are computed (10 s at 60 Hz).
 const QUANTILE_WINDOW: usize = 600;
 
@@ -83,6 +89,22 @@ pub struct RoomMetrics {
     pub sessions_resumed: Counter,
     /// Held sessions whose grace period ran out (the kite left).
     pub sessions_expired: Counter,
+    /// Edges only: CPU time of one snapshot tick for the edge's clients of the room (interest
+    /// groups, planning, encoding, queueing), per room state that became snapshots.
+    edge_snapshot_cpu: TickHistogram,
+    /// Edges only: time from the room process stamping a state message to the edge taking it
+    /// off NATS (the two hosts' clock difference included when they differ).
+    state_lag: LagHistogram,
+}
+
+/// A histogram with the [`LAG_BUCKETS_S`] buckets.
+#[derive(Debug)]
+struct LagHistogram(Histogram);
+
+impl Default for LagHistogram {
+    fn default() -> Self {
+        LagHistogram(Histogram::new(LAG_BUCKETS_S))
+    }
 }
 
 /// A histogram with the [`TICK_BUCKETS_S`] buckets.
@@ -118,6 +140,16 @@ impl RoomMetrics {
             w.pop_front();
         }
         w.push_back((ns(d), ns(cpu)));
+    }
+
+    /// An edge's snapshot tick for its clients took `cpu` of its thread.
+    pub fn record_edge_snapshot(&self, cpu: Duration) {
+        self.edge_snapshot_cpu.0.observe(cpu.as_secs_f64());
+    }
+
+    /// A state message reached the edge `lag` after the room stamped it.
+    pub fn record_state_lag(&self, lag: Duration) {
+        self.state_lag.0.observe(lag.as_secs_f64());
     }
 
     /// Rolling (wall, cpu) p50, p99 and max over the last [`QUANTILE_WINDOW`] ticks, seconds.
@@ -403,6 +435,9 @@ const PER_ROOM: [PerRoom; 21] = [
     ),
 ];
 
+/// An edge histogram's name, help and value.
+type EdgeHistogram = (&'static str, &'static str, fn(&RoomMetrics) -> &Histogram);
+
 /// The rolling quantile gauges (labelled `quantile` too): name, help, wall (0) or cpu (1).
 const ROLLING: [(&str, &str, usize); 2] = [
     (
@@ -429,6 +464,25 @@ impl Collector for RoomsCollector {
         for (room, m) in &rooms {
             let labels = [("room", room.as_str())];
             m.tick_duration.0.encode(family.encode_family(&labels)?)?;
+        }
+        let edge_histograms: [EdgeHistogram; 2] = [
+            (
+                "kitefest_edge_snapshot_cpu_seconds",
+                "Edge: CPU time of one snapshot tick for the edge's clients (fan-out and encoding).",
+                |m| &m.edge_snapshot_cpu.0,
+            ),
+            (
+                "kitefest_edge_state_lag_seconds",
+                "Edge: time from the room process stamping a state to the edge taking it from NATS.",
+                |m| &m.state_lag.0,
+            ),
+        ];
+        for (name, help, get) in edge_histograms {
+            let mut family = encoder.encode_descriptor(name, help, None, MetricType::Histogram)?;
+            for (room, m) in &rooms {
+                let labels = [("room", room.as_str())];
+                get(m).encode(family.encode_family(&labels)?)?;
+            }
         }
         let rolling: Vec<_> = rooms.iter().map(|(_, m)| m.tick_quantiles()).collect();
         for (name, help, which) in ROLLING {

@@ -132,9 +132,12 @@ impl Mirror {
                         burst.push(next);
                     }
                     let last = burst.len() - 1;
+                    let now = unix_us();
                     for (i, m) in burst.into_iter().enumerate() {
                         match decode::<StateMsg>(&m.payload) {
                             Ok(s) => {
+                                let lag = now.saturating_sub(s.sent_unix_us);
+                                self.core.metrics().record_state_lag(Duration::from_micros(lag));
                                 let (e, q) = (s.epoch, s.seq);
                                 self.room_out(e, q, RoomOut::State(s, i < last)).await;
                             }

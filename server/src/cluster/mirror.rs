@@ -304,6 +304,7 @@ impl<L: ClientLink> MirrorCore<L> {
         self.metrics
             .snapshot_send_cpu_ns
             .inc_by(cpu.as_nanos() as u64);
+        self.metrics.record_edge_snapshot(cpu);
         gone
     }
 

@@ -78,6 +78,9 @@ pub struct StateMsg {
     /// it, so an edge's refreshes are those of `kitefest serve` for the same states.
     pub snapshot: u64,
     pub state: QuantState,
+    /// When the room process made the message, microseconds since the Unix epoch (the edges'
+    /// `kitefest_edge_state_lag_seconds`).
+    pub sent_unix_us: u64,
     /// (connection, last applied input sequence) of every live pilot: the `ack_input` of its
     /// snapshots.
     pub acks: Vec<(PlayerId, u32)>,
@@ -180,6 +183,13 @@ pub async fn connect(
         })
         .connect(url)
         .await
+}
+
+/// Microseconds since the Unix epoch (0 if the clock is before it).
+pub fn unix_us() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_micros() as u64)
 }
 
 /// A random 64-bit number from the operating system (epochs, edge ids).

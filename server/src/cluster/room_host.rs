@@ -74,6 +74,7 @@ impl RemoteSink for NatsSink {
             tick,
             snapshot,
             state,
+            sent_unix_us: unix_us(),
             acks,
         };
         self.seq += 1;
