@@ -898,7 +898,17 @@ impl Kite {
         if let Some(d) = p.try_normalize() {
             self.pull_dir = d;
         }
-        let dtheta = link.inv_inertia_world * link.arm.cross(p);
+        // The line found its impulse with the kite in its predicted pose, turned by the step's
+        // free rotation `turn` from where it was. Turning the kite by it as found would balance
+        // the moments with the pull's direction turned back by `turn` against the sail, and under
+        // strong aerodynamic damping that turn is `dt M / D` (first order in dt, not dt^2): the
+        // trim then moved with the step (thesis-single-table on Okamoto's table, 32.7 N and
+        // 61.1 degrees at 1/30 s, 40.2 N and 59.3 degrees at 1/240 s). Expressed in the pose the
+        // step started from (`turn p`), the moments balance at the kite's own orientation when it
+        // is steady, whatever dt: `I^-1 (r x turn p)` in the predicted pose is
+        // `R_p I_b^-1 (b x R^T p)`.
+        let turn = pr.orientation * self.state.orientation.conjugate();
+        let dtheta = link.inv_inertia_world * link.arm.cross(turn * p);
         let orientation = (Quat::from_scaled_axis(dtheta) * pr.orientation).normalize();
         let old = self.state;
         let mut grounded = false;
