@@ -50,6 +50,37 @@ fn cause(e: &SimEvent) -> ResetCause {
     }
 }
 
+/// The reach bound on its own: a kite put 30 m above where it flies (its line 4 m) is reset at
+/// the end of the next step for its reach, the event naming the kite, and is back within it.
+#[test]
+fn a_kite_far_beyond_its_line_is_reset_for_its_reach() {
+    let sc = scene("thesis-single-table.toml", &[]);
+    let mut w = World::from_scene(&sc);
+    let id = w.kite_ids()[0];
+    let arm = w.kites()[0].bridle_b.length();
+    let (events, _, _) = run(&mut w, 2.0);
+    assert!(events.is_empty(), "a steady flight first: {events:?}");
+    let k = w.kite_mut(id).expect("the kite");
+    k.state.position += glam::Vec3::new(0.0, 30.0, 0.0);
+    w.step(&[]);
+    let events = w.drain_events();
+    let Some(SimEvent::KiteReset {
+        kite,
+        cause,
+        reason,
+    }) = events.first()
+    else {
+        panic!("a kite reset: {events:?}")
+    };
+    assert_eq!((*kite, *cause), (id, ResetCause::Reach), "{reason}");
+    assert!(
+        reason.contains("kite `rectangle`") && reason.contains("from the hand"),
+        "{reason}"
+    );
+    let far = w.kite_views()[0].position.distance(w.kite_views()[0].hand);
+    assert!(far <= 4.0 * (1.0 + STRAIN_MARGIN) + arm, "{far} m after the reset");
+}
+
 /// Issue 14: the thesis kite at dt 0.05 s in 40 m/s wind flew 25.4 m from the hand on its 4 m
 /// line between NaN resets. Now it is reset for its reach as soon as it is torn off the line's
 /// end, the event naming the kite, and it never gets farther than the bound.

@@ -480,6 +480,12 @@ impl World {
         &self.kites
     }
 
+    /// A kite, to set its state by hand (tools and tests): the quarantine checks it at the end
+    /// of the next step like any state the physics made.
+    pub fn kite_mut(&mut self, id: KiteId) -> Option<&mut Kite> {
+        self.kites.iter_mut().find(|k| k.id == id)
+    }
+
     /// How close the last step came to the quarantine's physical bounds (1 = a reset): the
     /// largest share of each bound over every line and kite (healthy flight stays far below 1).
     pub fn invariant_headroom(&self) -> Headroom {
