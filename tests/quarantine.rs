@@ -78,14 +78,20 @@ fn a_kite_far_beyond_its_line_is_reset_for_its_reach() {
         "{reason}"
     );
     let far = w.kite_views()[0].position.distance(w.kite_views()[0].hand);
-    assert!(far <= 4.0 * (1.0 + STRAIN_MARGIN) + arm, "{far} m after the reset");
+    assert!(
+        far <= 4.0 * (1.0 + STRAIN_MARGIN) + arm,
+        "{far} m after the reset"
+    );
 }
 
 /// Issue 14: the thesis kite at dt 0.05 s in 40 m/s wind flew 25.4 m from the hand on its 4 m
-/// line between NaN resets. Now it is reset for its reach as soon as it is torn off the line's
-/// end, the event naming the kite, and it never gets farther than the bound.
+/// line between NaN resets. Now it is reset within the first 0.5 s, every event naming the kite
+/// and a cause, and it never gets farther from the hand than its line and bridle allow. Which
+/// bound trips first depends on the step: at 0.05 s its tails' mass-spring chains (k 100 N/m on
+/// 3 g nodes, omega dt about 9) diverge on their own, and the kite's reach (or its line's strain)
+/// is caught as well; the reach bound alone is `a_kite_far_beyond_its_line_is_reset_for_its_reach`.
 #[test]
-fn a_kite_torn_off_its_line_is_reset_for_its_reach() {
+fn a_kite_torn_off_its_line_is_reset_and_kept_within_reach() {
     let sc = scene(
         "thesis-single-table.toml",
         &[
@@ -97,21 +103,19 @@ fn a_kite_torn_off_its_line_is_reset_for_its_reach() {
     let id = w.kite_ids()[0];
     let arm = w.kites()[0].bridle_b.length();
     let (events, _, far) = run(&mut w, 20.0);
-    let (t, first) = events.first().expect("a reset");
-    let SimEvent::KiteReset {
-        kite,
-        cause,
-        reason,
-    } = first
-    else {
-        panic!("a kite reset: {first:?}")
-    };
-    assert_eq!((*kite, *cause), (id, ResetCause::Reach), "{reason}");
-    assert!(*t < 0.5, "reset at {t} s");
-    assert!(
-        reason.contains("kite `rectangle`") && reason.contains("from the hand"),
-        "{reason}"
-    );
+    let (t, _) = events.first().expect("a reset");
+    assert!(*t < 0.5, "first reset at {t} s");
+    for (t, e) in &events {
+        let SimEvent::KiteReset { kite, reason, .. } = e else {
+            panic!("a kite reset at {t} s: {e:?}")
+        };
+        assert_eq!(*kite, id, "{reason}");
+        // the kite's own state, or its line's (a line reset takes its kites along)
+        assert!(
+            reason.contains("kite `rectangle`") || reason.contains("line `main`"),
+            "{reason}"
+        );
+    }
     let bound = 4.0 * (1.0 + STRAIN_MARGIN) + arm;
     assert!(
         far <= bound + 1e-3,
@@ -294,9 +298,10 @@ fn sim_json_lists_the_resets_with_cause_and_kite() {
     let events = v["events"].as_array().expect("events");
     assert!(!events.is_empty() && v["kite_resets"].as_u64() == Some(events.len() as u64));
     let e = &events[0];
-    assert_eq!(
-        (e["kite"].as_u64(), e["cause"].as_str()),
-        (Some(1), Some("reach")),
+    assert_eq!(e["kite"].as_u64(), Some(1), "{e}");
+    let causes = ["non_finite", "strain", "reach", "energy"];
+    assert!(
+        causes.contains(&e["cause"].as_str().unwrap_or_default()),
         "{e}"
     );
     assert!(
