@@ -6,6 +6,7 @@ use std::hash::{Hash, Hasher};
 use std::path::Path;
 
 use glam::Vec3;
+use kitefest_server::experiments::flight_exp::trim_at;
 use kitefest_server::sim::quarantine::ResetCause;
 use kitefest_server::sim::{KiteView, PilotInput, Scene, SceneError, SimEvent, World};
 
@@ -461,25 +462,6 @@ fn a_tug_pulls_the_hand_back_and_the_line_harder_then_returns() {
 
 /// Mean hand tension (N) and elevation (degrees) of the first kite of `scene` at step `dt_s`
 /// over the last `average_s` of `seconds`.
-fn trim_at(mut scene: Scene, dt_s: f32, seconds: f32, average_s: f32) -> (f64, f64) {
-    scene.dt_s = dt_s;
-    let mut world = World::from_scene(&scene);
-    let steps = (seconds / dt_s).round() as usize;
-    let from = steps - (average_s / dt_s).round() as usize;
-    let (mut t, mut e, mut n) = (0.0f64, 0.0f64, 0usize);
-    for s in 0..steps {
-        world.step(&[]);
-        if s >= from {
-            let k = &world.kite_views()[0];
-            t += k.tension_hand_n as f64;
-            e += elevation_deg(k) as f64;
-            n += 1;
-        }
-    }
-    assert!(world.drain_events().is_empty(), "resets at dt {dt_s}");
-    (t / n as f64, e / n as f64)
-}
-
 /// Issue 14 item 4: the steady trim must not move with the step. It did, first order in dt,
 /// because the kite turned by the line's impulse as found in its predicted pose (a free turn
 /// of `dt M / D` under strong aerodynamic damping): thesis-single-table on plate
@@ -493,9 +475,14 @@ fn the_trim_does_not_move_with_the_step() {
             "plate" => kitefest_server::sim::kite::AeroModel::Plate,
             _ => kitefest_server::sim::kite::AeroModel::Okamoto,
         };
-        let (t_ref, e_ref) = trim_at(sc.clone(), 1.0 / 480.0, 25.0, 5.0);
+        let trim = |dt: f32| {
+            let r = trim_at(&sc, dt, 25.0, 5.0);
+            assert_eq!(r.resets, 0, "resets at dt {dt}");
+            (r.tension_hand_n, r.elevation_deg)
+        };
+        let (t_ref, e_ref) = trim(1.0 / 480.0);
         for hz in [30.0f32, 60.0, 100.0, 240.0] {
-            let (t, e) = trim_at(sc.clone(), 1.0 / hz, 25.0, 5.0);
+            let (t, e) = trim(1.0 / hz);
             println!(
                 "{aero} dt 1/{hz}: hand {t:.3} N, elevation {e:.3} deg (1/480 s: {t_ref:.3} N, {e_ref:.3} deg)"
             );

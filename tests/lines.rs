@@ -943,9 +943,6 @@ fn csm_converges_as_the_step_shrinks() {
                     per_step_worst.1 = per_step_worst.1.max(mode.abs());
                     continue;
                 }
-                if seg == 0.1 && hz == 480 {
-                    continue;
-                }
                 if !(sag.abs() < 1.0 && length.abs() < 0.5 && mode.abs() < 1.0) {
                     failures.push(format!(
                         "{seg} m at 1/{hz} s: sag {sag:+.3} %, length {length:+.3} %, mode {mode:+.3} %"

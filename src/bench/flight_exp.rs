@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use kitefest_server::experiments::flight_exp::{self, FlightResult, FlightSpec};
+use kitefest_server::experiments::flight_exp::{self, FlightResult, FlightSpec, Trim};
 use kitefest_server::sim::kite::AeroModel;
 use kitefest_server::sim::Scene;
 
@@ -208,6 +208,135 @@ pub fn chart_section(ctx: &ChartCtx) -> anyhow::Result<String> {
     md += &flight_words(&res);
     flight_headline(ctx, &res);
     md += &ladder_section(ctx, &plan)?;
+    md += &trim_section(ctx)?;
+    Ok(md)
+}
+
+/// The steps of the trim sub-section, Hz: the scene's own (100 Hz) among them, and 480 Hz as
+/// the dt -> 0 end.
+const TRIM_HZ: [u32; 5] = [30, 60, 100, 240, 480];
+
+/// `thesis-single-table`'s trim (hand tension, elevation) against the step, on the plate and on
+/// Okamoto's table: the chart `flight_trim_dt` and a table, each step against 1/480 s.
+fn trim_section(ctx: &ChartCtx) -> anyhow::Result<String> {
+    let name = "thesis-single-table";
+    let path = format!("server/scenes/{name}.toml");
+    let scene =
+        Scene::from_file(Path::new(&path)).map_err(|e| anyhow::anyhow!("flight trim: {e}"))?;
+    let (seconds, average) = if ctx.quick { (15.0, 5.0) } else { (25.0, 5.0) };
+    let rungs = [
+        (AeroModel::Plate, Marker::Triangle),
+        (AeroModel::Okamoto, Marker::Square),
+    ];
+    ctx.pb.inc_length((rungs.len() * TRIM_HZ.len()) as u64);
+    let mut runs: Vec<(AeroModel, Vec<Trim>)> = Vec::new();
+    for (aero, _) in rungs {
+        let mut sc = scene.clone();
+        for k in &mut sc.kites {
+            k.aero = aero;
+        }
+        let mut trims = Vec::new();
+        for hz in TRIM_HZ {
+            ctx.pb
+                .set_message(format!("flight trim: {} at 1/{hz} s", aero_name(aero)));
+            trims.push(flight_exp::trim_at(&sc, 1.0 / hz as f32, seconds, average));
+            ctx.pb.inc(1);
+        }
+        runs.push((aero, trims));
+    }
+    let panel = |title: &str, y_label: &str, value: fn(&Trim) -> f64| XyChart {
+        title: title.into(),
+        x_label: "time step dt, s".into(),
+        y_label: y_label.into(),
+        log_x: true,
+        log_y: false,
+        series: runs
+            .iter()
+            .zip(rungs)
+            .enumerate()
+            .map(|(i, ((aero, trims), (_, marker)))| Series {
+                label: Some(aero_name(*aero).to_string()),
+                color: PALETTE[i],
+                points: trims.iter().map(|t| (t.dt_s, value(t))).collect(),
+                line: true,
+                marker,
+                dashed: false,
+                point_labels: Vec::new(),
+            })
+            .collect(),
+        legend_left: false,
+        x_range: None,
+        y_range: None,
+    };
+    let charts = [
+        panel(
+            "thesis-single-table: hand tension vs time step",
+            "hand tension, N",
+            |t| t.tension_hand_n,
+        ),
+        panel(
+            "thesis-single-table: elevation vs time step",
+            "elevation of the kite from the hand, degrees",
+            |t| t.elevation_deg,
+        ),
+    ];
+    plot::save_panels(&ctx.dir, "flight_trim_dt", &charts, 700, 500)?;
+    let mut csv = Vec::new();
+    for (aero, trims) in &runs {
+        for t in trims {
+            csv.push(vec![
+                aero_name(*aero).to_string(),
+                format!("{:.6}", t.dt_s),
+                format!("{:.4}", t.tension_hand_n),
+                format!("{:.4}", t.elevation_deg),
+                t.resets.to_string(),
+            ]);
+        }
+    }
+    plot::write_csv(
+        &ctx.dir,
+        "flight_trim_dt",
+        &["aero", "dt_s", "hand_tension_n", "elevation_deg", "resets"],
+        &csv,
+    )?;
+    let mut md = format!(
+        "### The trim against the time step: `{name}`\n\n\
+         The scene's kite at 8 m/s on the plate and on Okamoto's table, {seconds:.0} s flown at \
+         each step and the last {average:.0} s averaged (the scene's own step is 1/100 s). A \
+         steady kite's trim is a property of the kite, not of the step: each step is compared \
+         with 1/480 s, the dt -> 0 end of the sequence (asserted within 1 % by \
+         `the_trim_does_not_move_with_the_step` in `tests/flight.rs`). Before the line's pull \
+         turned the kite in the pose its step started from, the trim moved with the step, first \
+         order in dt: on the plate 29.0, 32.0, 33.3 and 34.2 N at 1/30, 1/60, 1/100 and 1/240 s, \
+         on Okamoto's table 32.7 N and 61.1 degrees at 1/30 s against 40.2 N and 59.3 degrees at \
+         1/240 s. Data: \
+         `results/flight_trim_dt.csv`.\n\n\
+         ![trim against dt](results/flight_trim_dt.png)\n\n\
+         | aero | dt (s) | hand tension (N) | against 1/480 s | elevation (deg) | against 1/480 s | resets |\n\
+         |---|---|---|---|---|---|---|\n"
+    );
+    let mut worst = 0.0f64;
+    for (aero, trims) in &runs {
+        let r = trims.last().expect("a trim per step");
+        for t in trims {
+            let dt_pct = 100.0 * (t.tension_hand_n / r.tension_hand_n - 1.0);
+            let de_pct = 100.0 * (t.elevation_deg / r.elevation_deg - 1.0);
+            worst = worst.max(dt_pct.abs()).max(de_pct.abs());
+            md += &format!(
+                "| {} | 1/{:.0} | {:.2} | {:+.2} % | {:.2} | {:+.2} % | {} |\n",
+                aero_name(*aero),
+                1.0 / t.dt_s,
+                t.tension_hand_n,
+                dt_pct,
+                t.elevation_deg,
+                de_pct,
+                t.resets
+            );
+        }
+    }
+    md += &format!(
+        "\nThe largest difference from the 1/480 s trim, tension or elevation, over every step and both rungs: {worst:.2} %.\n\n"
+    );
     Ok(md)
 }
 

@@ -205,3 +205,45 @@ pub fn run_flight(scene: &Scene, spec: FlightSpec) -> FlightResult {
         wall_per_sim_s: wall / ((settle + avg) as f64 * dt),
     }
 }
+
+/// A kite's steady trim at one step (`trim_at`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Trim {
+    pub dt_s: f64,
+    /// Mean hand tension over the averaging window, N.
+    pub tension_hand_n: f64,
+    /// Mean elevation of the line's kite end seen from the hand, degrees.
+    pub elevation_deg: f64,
+    /// Kite events (resets) during the run: a trim means nothing with any.
+    pub resets: usize,
+}
+
+/// `scene`'s first kite flown at step `dt_s` for `seconds`, its hand tension and elevation
+/// averaged over the last `average_s` (the trim, when the kite is steady).
+pub fn trim_at(scene: &Scene, dt_s: f32, seconds: f32, average_s: f32) -> Trim {
+    let mut scene = scene.clone();
+    scene.dt_s = dt_s;
+    let mut world = World::from_scene(&scene);
+    let steps = (seconds / dt_s).round() as usize;
+    let from = steps.saturating_sub((average_s / dt_s).round().max(1.0) as usize);
+    let (mut t, mut e, mut n, mut resets) = (0.0f64, 0.0f64, 0usize, 0usize);
+    for s in 0..steps {
+        world.step(&[]);
+        resets += world.drain_events().len();
+        if s >= from {
+            let views = world.kite_views();
+            let k = &views[0];
+            let d = *k.line_points.last().unwrap_or(&k.position) - k.hand;
+            t += k.tension_hand_n as f64;
+            e += (d.y as f64).atan2(d.x.hypot(d.z) as f64).to_degrees();
+            n += 1;
+        }
+    }
+    let nf = n.max(1) as f64;
+    Trim {
+        dt_s: dt_s as f64,
+        tension_hand_n: t / nf,
+        elevation_deg: e / nf,
+        resets,
+    }
+}

@@ -60,11 +60,13 @@
 //! reading of the thesis' constant is the most physical one (it puts the chain's first mode
 //! within +0.3 to +0.6 % of the continuous chain at every step, against +1.1 % at a 1/60 s
 //! reference). `csm_converges_as_the_step_shrinks` in `tests/lines.rs` asserts the sag and the
-//! mode within 1 % from 1/30 to 1/480 s on 0.1 and 0.5 m segments, except 0.1 m at 1/480 s.
-//! Open: from 1/120 s down a pinned line started at rest on its catenary gains energy and its
-//! segments go slack (its length 0.1 to 0.6 % short; on 0.1 m at 1/480 s the sag 2 % short),
-//! with alpha 0 as well, so the one-sided projection at small steps, not the bending, is the
-//! cause. The literal reading stays
+//! mode within 1 % and the length within 0.5 % from 1/30 to 1/480 s on 0.1 and 0.5 m segments
+//! (worst: sag -0.15 %, length -0.04 %, on 0.1 m at 1/480 s). From 1/120 s down a pinned line
+//! started at rest on its catenary used to gain energy and walk slack (its length 0.1 to 0.6 %
+//! short; on 0.1 m at 1/480 s its sag 2 % short), with alpha 0 as well: the strain-limiting
+//! projection's fixed tolerance left up to 1e-5 m undone per step, a velocity error of `tol / dt`
+//! against a motion of `g dt^2` per step. Its tolerance now shrinks with `g dt^2`
+//! ([`tolerance_m`](super::strain_limit::direct::tolerance_m)). The literal reading stays
 //! selectable (`csm.alpha_scaling = "per_step"`), and the figures below are measured with it.
 //!
 //! ## Measured (per-step alpha): shape matching's bending stiffness, and where the projection fails
@@ -227,7 +229,7 @@ fn step_in(
         StrainLimiting::Direct => {
             // Should the projection leave a broken line (it did in its former, diagonal form on
             // long pinned lines), this step falls back to the thesis' sweeps.
-            if project(line, kinds, links, last_limited, projection).is_none() {
+            if project(line, kinds, links, last_limited, dt, projection).is_none() {
                 // no warm start from a broken step
                 line.segment_impulses_kg_m.fill(0.0);
                 line.projection_shift_m.fill(Vec3::ZERO);
@@ -519,6 +521,7 @@ mod tests {
                 &kinds,
                 &mut [],
                 10,
+                1.0 / 60.0,
                 &mut ProjectionScratch::default(),
             );
             assert!(
@@ -555,6 +558,7 @@ mod tests {
             &kinds,
             &mut links,
             n - 1,
+            1.0 / 60.0,
             &mut ProjectionScratch::default(),
         );
         assert!(

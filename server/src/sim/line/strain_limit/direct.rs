@@ -45,6 +45,23 @@ pub use kkt::Factors;
 /// `augmented::MOVE_FRACTION`) times that.
 pub(crate) const CONVERGED_FRACTION: f64 = 1e-4;
 
+/// ... and no more than this fraction of `g dt^2`, the distance gravity moves a node in one
+/// step. A fixed tolerance is a step-dependent error: whatever the projection leaves undone (up
+/// to the tolerance) is a velocity error of `tol / dt` in the next step, while the motion a step
+/// makes shrinks as `dt^2`. With 1e-4 of a 0.1 m segment (1e-5 m) against `g dt^2` = 4.3e-5 m
+/// at 1/480 s, a line pinned at both ends started on its catenary gained energy step by step and
+/// its segments walked slack (after 60 s its length 0.6 % short, its sag 2 % short); at 1 % of
+/// `g dt^2` it was 0.21 % and 0.72 % short, at 0.1 % (4.3e-8 m there, 2.7e-6 m at 1/60 s) 0.04 %
+/// and 0.15 % (`csm_converges_as_the_step_shrinks` in tests/lines.rs).
+const FALL_FRACTION: f64 = 1e-3;
+
+/// The projection's convergence tolerance for a step of `dt` s on segments of
+/// `segment_length_m`, m (see [`CONVERGED_FRACTION`] and [`FALL_FRACTION`]).
+pub(crate) fn tolerance_m(segment_length_m: f32, dt: f32) -> f64 {
+    let fall = crate::sim::GRAVITY_M_S2 as f64 * (dt as f64) * (dt as f64);
+    (CONVERGED_FRACTION * segment_length_m as f64).min(FALL_FRACTION * fall)
+}
+
 /// A slack segment within this fraction of its limit is stiff along itself in the Newton
 /// step's matrix (not in the merit function): otherwise a stretched segment beside it is
 /// brought back by stretching it, and the stretch walks along the line one Newton step per
@@ -134,9 +151,10 @@ pub(crate) fn project(
     kinds: &[NodeKind],
     links: &mut [BodyLink],
     last: usize,
+    dt: f32,
     w: &mut ProjectionScratch,
 ) -> Option<usize> {
-    project_by(line, kinds, links, last, w, Solver::Auto)
+    project_by(line, kinds, links, last, dt, w, Solver::Auto)
 }
 
 /// Which solver a projection uses.
@@ -158,6 +176,7 @@ pub(crate) fn project_by(
     kinds: &[NodeKind],
     links: &mut [BodyLink],
     last: usize,
+    dt: f32,
     w: &mut ProjectionScratch,
     solver: Solver,
 ) -> Option<usize> {
@@ -166,7 +185,7 @@ pub(crate) fn project_by(
         return Some(0);
     }
     let max_strain = line.params.csm.max_strain.max(0.0) as f64;
-    let tol = CONVERGED_FRACTION * line.params.segment_length_m as f64;
+    let tol = tolerance_m(line.params.segment_length_m, dt);
     let step_limit = STEP_LIMIT * line.params.segment_length_m as f64;
     let l_max: &[f32] = &line.rest_lengths[..last];
 
@@ -324,6 +343,9 @@ mod tests {
     use crate::sim::line::LineEnd;
     use glam::Vec3;
 
+    /// The step the projections of these tests are made for, s.
+    const TEST_DT: f32 = 1.0 / 60.0;
+
     /// A 30 m line of 100 segments from the hand to a 0.3 kg body with an arm (a kite's
     /// bridle point off its centre of mass), bowed by its weight and stretched by the body's
     /// move away from the hand, as after eq. 4.10 in flight; `kinds` and `links` to match.
@@ -372,6 +394,7 @@ mod tests {
             &kinds,
             &mut cold_links,
             n - 1,
+            TEST_DT,
             &mut ProjectionScratch::default(),
             Solver::Augmented,
         )
@@ -395,6 +418,7 @@ mod tests {
                 &kinds,
                 &mut links,
                 last,
+                TEST_DT,
                 &mut ProjectionScratch::default(),
                 solver,
             );
@@ -479,15 +503,31 @@ mod tests {
         let last = line0.positions.len() - 1;
         let mut w = ProjectionScratch::default();
         let (mut first, mut l1) = (line0.clone(), links0.clone());
-        project_by(&mut first, &kinds, &mut l1, last, &mut w, Solver::FastOnly)
-            .expect("first projection");
+        project_by(
+            &mut first,
+            &kinds,
+            &mut l1,
+            last,
+            TEST_DT,
+            &mut w,
+            Solver::FastOnly,
+        )
+        .expect("first projection");
         let mut again = line0.clone();
         again.segment_impulses_kg_m = first.segment_impulses_kg_m.clone();
         again.projection_shift_m = first.projection_shift_m.clone();
         again.projection_factors = first.projection_factors.clone();
         let mut l2 = links0.clone();
-        let steps = project_by(&mut again, &kinds, &mut l2, last, &mut w, Solver::FastOnly)
-            .expect("second projection");
+        let steps = project_by(
+            &mut again,
+            &kinds,
+            &mut l2,
+            last,
+            TEST_DT,
+            &mut w,
+            Solver::FastOnly,
+        )
+        .expect("second projection");
         assert!(steps <= 2, "{steps} steps from the solution itself");
         let apart = first
             .positions
