@@ -6,6 +6,7 @@ use std::hash::{Hash, Hasher};
 use std::path::Path;
 
 use glam::Vec3;
+use kitefest_server::experiments::flight_exp::trim_at;
 use kitefest_server::sim::quarantine::ResetCause;
 use kitefest_server::sim::{KiteView, PilotInput, Scene, SceneError, SimEvent, World};
 
@@ -457,4 +458,42 @@ fn a_tug_pulls_the_hand_back_and_the_line_harder_then_returns() {
         (w.kite_views()[0].hand - before.hand).length() < 1e-4,
         "the hand returns"
     );
+}
+
+/// Mean hand tension (N) and elevation (degrees) of the first kite of `scene` at step `dt_s`
+/// over the last `average_s` of `seconds`.
+/// Issue 14 item 4: the steady trim must not move with the step. It did, first order in dt,
+/// because the kite turned by the line's impulse as found in its predicted pose (a free turn
+/// of `dt M / D` under strong aerodynamic damping): thesis-single-table on plate
+/// aerodynamics trimmed at 29.0, 32.0, 33.3 and 34.2 N at 1/30, 1/60, 1/100 and 1/240 s.
+/// Reference: the same scene at 1/480 s (the dt -> 0 end of the sequence).
+#[test]
+fn the_trim_does_not_move_with_the_step() {
+    for aero in ["plate", "okamoto"] {
+        let mut sc = scene("thesis-single-table");
+        sc.kites[0].aero = match aero {
+            "plate" => kitefest_server::sim::kite::AeroModel::Plate,
+            _ => kitefest_server::sim::kite::AeroModel::Okamoto,
+        };
+        let trim = |dt: f32| {
+            let r = trim_at(&sc, dt, 25.0, 5.0);
+            assert_eq!(r.resets, 0, "resets at dt {dt}");
+            (r.tension_hand_n, r.elevation_deg)
+        };
+        let (t_ref, e_ref) = trim(1.0 / 480.0);
+        for hz in [30.0f32, 60.0, 100.0, 240.0] {
+            let (t, e) = trim(1.0 / hz);
+            println!(
+                "{aero} dt 1/{hz}: hand {t:.3} N, elevation {e:.3} deg (1/480 s: {t_ref:.3} N, {e_ref:.3} deg)"
+            );
+            assert!(
+                (t / t_ref - 1.0).abs() < 0.01,
+                "{aero} at 1/{hz} s: hand tension {t:.3} N against {t_ref:.3} N at 1/480 s"
+            );
+            assert!(
+                (e - e_ref).abs() < 0.01 * e_ref,
+                "{aero} at 1/{hz} s: elevation {e:.3} deg against {e_ref:.3} deg at 1/480 s"
+            );
+        }
+    }
 }
