@@ -93,7 +93,12 @@ pub struct Client {
 impl Client {
     /// Connects, says hello and waits for the welcome; a refusal is an error naming the code.
     pub async fn join(p: &JoinParams) -> anyhow::Result<Client> {
-        let config = WebSocketConfig::default().max_message_size(Some(MAX_SERVER_MSG_BYTES));
+        // Each read attempt zeroes up to `read_buffer_size` bytes first; the default 128 KiB
+        // made that memset a large part of a load-test bot's CPU time. A snapshot is about
+        // 1 KB, a keyframe of 200 kites about 13 KB (read in pieces).
+        let config = WebSocketConfig::default()
+            .max_message_size(Some(MAX_SERVER_MSG_BYTES))
+            .read_buffer_size(16 * 1024);
         let (mut ws, _) = tokio_tungstenite::connect_async_with_config(&p.url, Some(config), true)
             .await
             .with_context(|| format!("connecting to {}", p.url))?;

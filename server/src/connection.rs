@@ -23,7 +23,7 @@ use tokio::sync::{mpsc, oneshot, watch};
 use tokio::time::{timeout, Instant};
 
 use crate::config::Limits;
-use crate::fanout::Frame;
+use crate::fanout::{send_queue, QueueReceiver};
 use crate::metrics::{RoomMetrics, ServerMetrics};
 use crate::rate_limit::{AddressThrottle, TokenBucket};
 use crate::room::JoinRequest;
@@ -412,7 +412,7 @@ async fn run(conn: &mut Conn, ctx: &ConnContext, peer: IpAddr) -> Result<Ended, 
             let r = e.refusal();
             close(r.code, r.message)
         })?;
-        let (frames_tx, frames) = mpsc::channel(conn.limits.send_queue_frames);
+        let (frames_tx, frames) = send_queue(conn.limits.send_queue_frames);
         let (kick_tx, kick) = oneshot::channel::<Kick>();
         let (reply_tx, reply) = oneshot::channel();
         let req = JoinRequest {
@@ -480,7 +480,7 @@ struct Session<'a> {
     /// The room's quantization ranges: inputs are clamped into them.
     ranges: QuantRanges,
     /// Snapshots and events the room queued for this client (the bounded send queue).
-    frames: mpsc::Receiver<Frame>,
+    frames: QueueReceiver,
     /// The room giving up on this client (it did not read its snapshots), once.
     kick: oneshot::Receiver<Kick>,
 }
@@ -531,15 +531,9 @@ async fn joined(
             // The next snapshot or events the room queued for this client.
             frame = frames.recv() => {
                 let Some(frame) = frame else { return Err(room_stopped()) };
-                // A snapshot is queued before its bytes are encoded (`crate::fanout`): wait
-                // for them, within the write-stall budget like the write itself.
-                let bytes = match timeout(write_stall, frame.wait()).await {
-                    Ok(Some(bytes)) => bytes,
-                    Ok(None) => return Err(room_stopped()),
-                    Err(_) => {
-                        return Err(close(ErrorCode::TooSlow, format!("a snapshot was not encoded within {write_stall:?}")));
-                    }
-                };
+                // A snapshot is queued before its bytes are encoded (`crate::fanout`); the
+                // queue hands it over once they are there, or abandoned (the room stopped).
+                let Some(bytes) = frame.now() else { return Err(room_stopped()) };
                 match timeout(write_stall, conn.send_bytes(bytes)).await {
                     Ok(Ok(())) => {}
                     Ok(Err(_)) => return Ok(Ended::Aborted),
@@ -561,7 +555,10 @@ async fn joined(
                 };
                 match on_message(msg, role, version, ranges).map_err(|(c, m)| close(c, m))? {
                     Action::Input(input) => send_cmd(room, RoomCmd::Input { player, input }).await?,
-                    Action::Ack(tick) => send_cmd(room, RoomCmd::Ack { player, tick }).await?,
+                    // Acks do not choose the baseline (the last snapshot queued does), so they
+                    // stay here: at 30 a second from each of 1 000 clients they would be the
+                    // room thread's most frequent command. They count for the idle deadline.
+                    Action::Ack(_) => {}
                     Action::View(view) => send_cmd(room, RoomCmd::View { player, view }).await?,
                     Action::Pong(nonce) => {
                         if conn.send_msg(&ServerMsg::Pong { nonce }).await.is_err() {

@@ -15,8 +15,10 @@
 //! [`EncodeJob::run`] wherever it likes; [`encode_payload`] and [`snapshot_message`] are the two
 //! encodings underneath.
 
-use std::collections::HashMap;
-use std::sync::{Arc, OnceLock};
+use std::collections::{HashMap, VecDeque};
+use std::future::poll_fn;
+use std::sync::{Arc, Mutex, OnceLock};
+use std::task::{Poll, Waker};
 
 use bytes::Bytes;
 use kitefest_protocol::codec::encode_server;
@@ -42,12 +44,31 @@ enum FrameInner {
 struct Slot {
     bytes: OnceLock<Option<Bytes>>,
     filled: tokio::sync::Notify,
+    /// Send queues holding this frame, woken by whoever fills it (the encoder thread): the
+    /// room thread queues a pending frame without waking its connection.
+    queues: Mutex<Vec<Arc<QueueShared>>>,
 }
 
 impl Slot {
     fn fill(&self, bytes: Option<Bytes>) {
         let _ = self.bytes.set(bytes);
         self.filled.notify_waiters();
+        let queues = std::mem::take(&mut *self.queues.lock().expect("slot queues"));
+        for q in queues {
+            q.wake();
+        }
+    }
+
+    /// Wakes `q` when the frame is filled (at once if it is).
+    fn watch(&self, q: &Arc<QueueShared>) {
+        let mut queues = self.queues.lock().expect("slot queues");
+        // Checked under the lock that `fill` takes after setting the bytes: no wake is lost.
+        if self.bytes.get().is_some() {
+            drop(queues);
+            q.wake();
+        } else {
+            queues.push(q.clone());
+        }
     }
 }
 
@@ -61,8 +82,17 @@ impl Frame {
         let slot = Arc::new(Slot {
             bytes: OnceLock::new(),
             filled: tokio::sync::Notify::new(),
+            queues: Mutex::new(Vec::new()),
         });
         (Frame(FrameInner::Pending(slot.clone())), slot)
+    }
+
+    /// True when the bytes are there or the frame was abandoned.
+    fn settled(&self) -> bool {
+        match &self.0 {
+            FrameInner::Ready(_) => true,
+            FrameInner::Pending(s) => s.bytes.get().is_some(),
+        }
     }
 
     /// The bytes if they are there: `None` while an encoder has not filled the frame, or if
@@ -89,6 +119,137 @@ impl Frame {
             }
             filled.await;
         }
+    }
+}
+
+/// A connection's bounded send queue of [`Frame`]s, in order: [`send_queue`].
+///
+/// Unlike a channel, queueing a snapshot that is still pending does not wake the connection:
+/// the encoder wakes it when it fills the frame in, so a snapshot tick costs each connection
+/// one wake-up, on the encoder's thread, and the room thread none. Ready frames (events) wake
+/// it at once. The reader takes a frame only once its bytes are there (or it was abandoned).
+pub fn send_queue(capacity: usize) -> (QueueSender, QueueReceiver) {
+    let shared = Arc::new(QueueShared {
+        capacity,
+        state: Mutex::new(QueueState::default()),
+    });
+    (QueueSender(shared.clone()), QueueReceiver(shared))
+}
+
+struct QueueShared {
+    capacity: usize,
+    state: Mutex<QueueState>,
+}
+
+#[derive(Default)]
+struct QueueState {
+    frames: VecDeque<Frame>,
+    waker: Option<Waker>,
+    sender_gone: bool,
+    receiver_gone: bool,
+}
+
+impl QueueShared {
+    fn lock(&self) -> std::sync::MutexGuard<'_, QueueState> {
+        self.state.lock().expect("send queue")
+    }
+
+    fn wake(&self) {
+        let waker = self.lock().waker.take();
+        if let Some(w) = waker {
+            w.wake();
+        }
+    }
+}
+
+/// Why a frame was not queued.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum QueueError {
+    Full,
+    /// The connection is gone.
+    Closed,
+}
+
+/// The room's end of a send queue.
+pub struct QueueSender(Arc<QueueShared>);
+
+impl QueueSender {
+    /// Frames that may still be queued.
+    pub fn capacity(&self) -> usize {
+        let len = self.0.lock().frames.len();
+        self.0.capacity.saturating_sub(len)
+    }
+
+    pub fn try_send(&self, frame: Frame) -> Result<(), QueueError> {
+        let mut st = self.0.lock();
+        if st.receiver_gone {
+            return Err(QueueError::Closed);
+        }
+        if st.frames.len() >= self.0.capacity {
+            return Err(QueueError::Full);
+        }
+        let pending = match &frame.0 {
+            FrameInner::Pending(slot) if slot.bytes.get().is_none() => Some(slot.clone()),
+            _ => None,
+        };
+        st.frames.push_back(frame);
+        // A pending frame wakes the reader when it is filled (`Slot::watch`), a ready one now.
+        let waker = if pending.is_none() {
+            st.waker.take()
+        } else {
+            None
+        };
+        drop(st);
+        if let Some(slot) = pending {
+            slot.watch(&self.0);
+        }
+        if let Some(w) = waker {
+            w.wake();
+        }
+        Ok(())
+    }
+}
+
+impl Drop for QueueSender {
+    fn drop(&mut self) {
+        self.0.lock().sender_gone = true;
+        self.0.wake();
+    }
+}
+
+/// The connection's end of a send queue.
+pub struct QueueReceiver(Arc<QueueShared>);
+
+impl QueueReceiver {
+    /// The next frame once its bytes are there (or it was abandoned: [`Frame::now`] is then
+    /// `None`); `None` when the room dropped the queue and it is empty. Cancel-safe: a frame
+    /// is taken only when this returns it.
+    pub async fn recv(&mut self) -> Option<Frame> {
+        poll_fn(|cx| {
+            let mut st = self.0.lock();
+            match st.frames.front() {
+                Some(f) if f.settled() => Poll::Ready(st.frames.pop_front()),
+                Some(_) => {
+                    st.waker = Some(cx.waker().clone());
+                    Poll::Pending
+                }
+                None if st.sender_gone => Poll::Ready(None),
+                None => {
+                    st.waker = Some(cx.waker().clone());
+                    Poll::Pending
+                }
+            }
+        })
+        .await
+    }
+}
+
+impl Drop for QueueReceiver {
+    fn drop(&mut self) {
+        let mut st = self.0.lock();
+        st.receiver_gone = true;
+        // Frames hold their slots, and a pending slot this queue: break the cycle.
+        st.frames.clear();
     }
 }
 
@@ -338,5 +499,67 @@ mod tests {
             .expect("runtime")
             .block_on(f.wait());
         assert!(waited.is_none());
+    }
+    #[test]
+    fn a_send_queue_hands_frames_over_in_order_once_filled_and_counts_its_room() {
+        let a = shown(&[1]);
+        let (tx, mut rx) = send_queue(3);
+        let mut plan = SnapshotPlan::new(3, TickExtras::default());
+        let pending = plan.frame((1, &a), None, 2, 0);
+        tx.try_send(pending).expect("room");
+        tx.try_send(Frame::ready(Bytes::from_static(b"event")))
+            .expect("room");
+        assert_eq!(tx.capacity(), 1);
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_time()
+            .build()
+            .expect("runtime");
+        // The event behind the pending snapshot waits for it: the order is kept.
+        let early = rt.block_on(async {
+            tokio::time::timeout(std::time::Duration::from_millis(20), rx.recv()).await
+        });
+        assert!(
+            early.is_err(),
+            "nothing is handed over before the snapshot is filled"
+        );
+        let job = plan.into_job();
+        let filler = std::thread::spawn(move || job.run());
+        let first = rt.block_on(rx.recv()).expect("the snapshot");
+        assert!(matches!(
+            snapshot(&first),
+            Snapshot {
+                tick: 3,
+                keyframe: true,
+                ..
+            }
+        ));
+        let second = rt.block_on(rx.recv()).expect("the event");
+        assert_eq!(second.now().as_deref(), Some(&b"event"[..]));
+        assert_eq!(filler.join().expect("encoder").frames, 1);
+        tx.try_send(Frame::ready(Bytes::new())).expect("room");
+        tx.try_send(Frame::ready(Bytes::new())).expect("room");
+        tx.try_send(Frame::ready(Bytes::new())).expect("room");
+        assert_eq!(
+            tx.try_send(Frame::ready(Bytes::new())),
+            Err(QueueError::Full)
+        );
+        drop(rx);
+        assert_eq!(
+            tx.try_send(Frame::ready(Bytes::new())),
+            Err(QueueError::Closed)
+        );
+        let (tx, mut rx) = send_queue(1);
+        drop(tx);
+        assert!(
+            rt.block_on(rx.recv()).is_none(),
+            "the room dropped the queue"
+        );
+        // A frame whose job is dropped unrun is handed over abandoned, not waited on for ever.
+        let (tx, mut rx) = send_queue(2);
+        let mut plan = SnapshotPlan::new(4, TickExtras::default());
+        tx.try_send(plan.frame((1, &a), None, 2, 0)).expect("room");
+        drop(plan.into_job());
+        let abandoned = rt.block_on(rx.recv()).expect("the abandoned frame");
+        assert!(abandoned.now().is_none());
     }
 }

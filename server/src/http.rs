@@ -138,6 +138,9 @@ fn router(state: AppState, web_dir: &std::path::Path) -> Router {
         .with_state(state)
 }
 
+/// Bytes a WebSocket read asks the socket for at most (see `ws_upgrade`).
+const READ_BUFFER_BYTES: usize = 4096;
+
 async fn ws_upgrade(
     ws: WebSocketUpgrade,
     ConnectInfo(peer): ConnectInfo<Peer>,
@@ -152,6 +155,11 @@ async fn ws_upgrade(
         .max_frame_size(max)
         // Frames are written one at a time and awaited: the write buffer never holds a backlog.
         .write_buffer_size(0)
+        // Each read attempt zeroes up to this much of the read buffer before reading, also
+        // when nothing has arrived (a connection is polled for reads on every snapshot it is
+        // sent): the default 128 KiB made that memset the server's largest cost with 1 000
+        // clients. Client messages are small; a larger frame is still read, in pieces.
+        .read_buffer_size(READ_BUFFER_BYTES)
         .on_upgrade(move |socket| connection::serve(socket, ctx, ip))
 }
 

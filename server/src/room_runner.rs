@@ -9,7 +9,7 @@ use kitefest_protocol::msg::{ErrorCode, Input, Welcome};
 use kitefest_protocol::{PlayerId, Tick};
 use tokio::sync::{mpsc, oneshot};
 
-use crate::fanout::{EncodeJob, Frame};
+use crate::fanout::{EncodeJob, Frame, QueueError, QueueSender};
 use crate::metrics::RoomMetrics;
 use crate::room::{
     run_encode_job, ClientLink, JoinRequest, LinkError, Refusal, RemoteSink, RoomCore, RoomSetup,
@@ -95,7 +95,7 @@ pub struct Kick {
 
 /// A connection's bounded send queue as the room sees it.
 pub struct ChannelLink {
-    pub frames: mpsc::Sender<Frame>,
+    pub frames: QueueSender,
     pub kick: Option<oneshot::Sender<Kick>>,
 }
 
@@ -105,8 +105,8 @@ impl ClientLink for ChannelLink {
     }
     fn try_send(&mut self, frame: Frame) -> Result<(), LinkError> {
         self.frames.try_send(frame).map_err(|e| match e {
-            mpsc::error::TrySendError::Full(_) => LinkError::Full,
-            mpsc::error::TrySendError::Closed(_) => LinkError::Closed,
+            QueueError::Full => LinkError::Full,
+            QueueError::Closed => LinkError::Closed,
         })
     }
     fn kick(&mut self, code: ErrorCode, reason: String) {

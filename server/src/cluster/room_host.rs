@@ -256,7 +256,7 @@ impl RoomHost {
         };
         let conn = self.rooms.next_player_id();
         // The room never queues frames for a remote client; the channel only has to exist.
-        let (frames, _unused) = mpsc::channel(1);
+        let (frames, _unused) = crate::fanout::send_queue(1);
         let (kick_tx, kick_rx) = oneshot::channel::<Kick>();
         let (reply_tx, reply_rx) = oneshot::channel();
         let edge = req.edge.clone();
