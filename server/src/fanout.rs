@@ -7,8 +7,10 @@
 //! thread. The bytes of a snapshot frame come later: [`SnapshotPlan::frame`] gives every client
 //! that needs the same message the same pending frame, [`SnapshotPlan::into_job`] packs the
 //! tick's work into an [`EncodeJob`] (owned, `Send`), and whoever runs it (the room's encoder
-//! thread, or the room itself in tests) fills the frames in. A connection that reaches a
-//! pending frame waits for it ([`Frame::wait`]); the events queued after it wait behind it.
+//! thread, or the room itself in tests) fills the frames in. A connection's [`send_queue`]
+//! hands a pending frame over once it is filled, and the events queued after it wait behind it;
+//! queueing a pending frame wakes no one, the encoder wakes each connection when it fills the
+//! frame in, so the room thread makes no wake-ups for snapshots.
 //!
 //! The same three steps serve a process that keeps the groups' shown states itself (an edge
 //! relaying a room): [`SnapshotPlan::new`], a [`SnapshotPlan::frame`] per client, then
