@@ -9,6 +9,10 @@
 use kitefest_server::experiments::sph_block::{measure, BlockSpec, Measured};
 use kitefest_server::sim::wind::sph::pairs::{self, IsaUnavailable, PairIsa};
 use serde_json::json;
+use std::path::Path;
+use std::process::Command;
+
+use anyhow::Context;
 
 #[derive(clap::Args, Debug)]
 pub struct SphBlockArgs {
@@ -27,13 +31,13 @@ pub struct SphBlockArgs {
     /// B of the pressure law p = B ((rho / rho_0)^gamma - 1), Pa.
     #[arg(long, default_value_t = 50_000.0)]
     pub stiffness: f32,
-    /// gamma of the pressure law.
-    #[arg(long, default_value_t = 7.0)]
+    /// gamma of the pressure law (1: the reference's WCSPH, p = B (rho / rho_0 - 1)).
+    #[arg(long, default_value_t = 1.0)]
     pub exponent: f32,
     /// Fixed time step, s.
     #[arg(long, default_value_t = 0.0005)]
     pub dt_s: f32,
-    /// Steps to time (after one untimed step), each of --dt-s seconds.
+    /// Steps to time, each of --dt-s seconds.
     #[arg(long, default_value_t = 100)]
     pub steps: usize,
     /// Print one JSON object.
@@ -42,6 +46,16 @@ pub struct SphBlockArgs {
     /// Instruction set of the pair loops: the widest this CPU runs, or one forced (to compare).
     #[arg(long, value_enum, default_value_t = Isa::Auto)]
     pub isa: Isa,
+    /// A script that runs the reference SPH code on the same scene: called as `bash SCRIPT
+    /// THREADS STEPS` (THREADS this run's rayon thread count), it must print
+    /// `Average time: SimStep: X ms` (SPlisHSPlasH's own timer) and may print
+    /// `WALL_MS_PER_STEP X` and `Number of boundary particles: N`; both codes are then run
+    /// `--repeat` times, alternately, and both, their ratios and the medians are printed.
+    #[arg(long, value_name = "SCRIPT")]
+    pub reference: Option<std::path::PathBuf>,
+    /// Runs of each code with --reference (alternating, so both see the same load).
+    #[arg(long, default_value_t = 3)]
+    pub repeat: usize,
     /// Repeat the block at 5 000, 10 000, 20 000, 30 000, 50 000 and 100 000 particles
     /// (`--steps` each) and print a table.
     #[arg(long)]
@@ -100,6 +114,9 @@ pub fn run(a: SphBlockArgs) -> anyhow::Result<()> {
         print_scaling(&a, &spec, threads);
         return Ok(());
     }
+    if let Some(script) = &a.reference {
+        return side_by_side(&a, &spec, threads, script);
+    }
     let m = measure(&spec, a.particles);
     if a.json {
         println!(
@@ -141,6 +158,170 @@ pub fn run(a: SphBlockArgs) -> anyhow::Result<()> {
             m.crossings
         );
     }
+    Ok(())
+}
+
+/// What the reference script printed for one run.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct Reference {
+    /// Its own mean time of a simulation step, ms (SPlisHSPlasH's `SimStep` timer).
+    sim_step_ms: f64,
+    /// Wall time of its whole run over the steps, ms per step (set-up included).
+    wall_ms: Option<f64>,
+    fluid: Option<usize>,
+    boundary: Option<usize>,
+}
+
+/// Reads the reference's figures from its output: `Average time: SimStep: X ms` (required),
+/// `WALL_MS_PER_STEP X`, `Number of fluid particles: N`, `Number of boundary particles: N`.
+fn parse_reference(text: &str) -> anyhow::Result<Reference> {
+    let mut r = Reference::default();
+    let mut sim_step = None;
+    let num = |s: &str| s.trim().trim_end_matches("ms").trim().to_string();
+    for line in text.lines() {
+        if let Some(v) = line.split("Average time: SimStep:").nth(1) {
+            sim_step = Some(num(v).parse::<f64>()?);
+        } else if let Some(v) = line.split("WALL_MS_PER_STEP").nth(1) {
+            r.wall_ms = Some(num(v).parse::<f64>()?);
+        } else if let Some(v) = line.split("Number of fluid particles:").nth(1) {
+            r.fluid = Some(num(v).parse::<usize>()?);
+        } else if let Some(v) = line.split("Number of boundary particles:").nth(1) {
+            r.boundary = Some(num(v).parse::<usize>()?);
+        }
+    }
+    r.sim_step_ms = sim_step.ok_or_else(|| {
+        anyhow::anyhow!("no `Average time: SimStep: X ms` line in its output:\n{text}")
+    })?;
+    Ok(r)
+}
+
+/// Runs `bash script threads steps` and reads its figures.
+fn run_reference(script: &Path, threads: usize, steps: usize) -> anyhow::Result<Reference> {
+    let out = Command::new("bash")
+        .arg(script)
+        .arg(threads.to_string())
+        .arg(steps.to_string())
+        .output()
+        .with_context(|| format!("--reference: running {}", script.display()))?;
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    anyhow::ensure!(
+        out.status.success(),
+        "--reference: {} exited with {}: {}{}",
+        script.display(),
+        out.status,
+        stdout,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    parse_reference(&stdout).with_context(|| format!("--reference: {}", script.display()))
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// `--reference`: this block and the reference, `--repeat` times alternately, with the ratio of
+/// the reference's ms per step to ours per pair of runs and of the medians.
+fn side_by_side(
+    a: &SphBlockArgs,
+    spec: &BlockSpec,
+    threads: usize,
+    script: &Path,
+) -> anyhow::Result<()> {
+    anyhow::ensure!(a.repeat > 0, "--repeat must be positive");
+    let isa = spec.isa;
+    let mut rows = Vec::new();
+    for _ in 0..a.repeat {
+        let m = measure(spec, a.particles);
+        let r = run_reference(script, threads, a.steps)?;
+        rows.push((m, r));
+    }
+    let ours = median(rows.iter().map(|(m, _)| m.ms_per_step).collect());
+    let theirs = median(rows.iter().map(|(_, r)| r.sim_step_ms).collect());
+    let theirs_wall = rows
+        .iter()
+        .map(|(_, r)| r.wall_ms)
+        .collect::<Option<Vec<f64>>>()
+        .map(median);
+    let (m0, r0) = (&rows[0].0, rows[0].1);
+    let same =
+        r0.fluid.is_none_or(|n| n == m0.particles) && r0.boundary.is_none_or(|n| n == m0.walls);
+    if a.json {
+        let runs: Vec<_> = rows
+            .iter()
+            .map(|(m, r)| {
+                json!({
+                    "kitefest_ms_per_step": m.ms_per_step, "kitefest_cpu_ms_per_step": m.cpu_ms_per_step,
+                    "search_share": m.search_share, "neighbours_per_particle": m.neighbours_per_particle,
+                    "mean_density_over_rest": m.density_over_rest, "wall_crossings": m.crossings,
+                    "reference_sim_step_ms": r.sim_step_ms, "reference_wall_ms_per_step": r.wall_ms,
+                    "ratio": r.sim_step_ms / m.ms_per_step,
+                })
+            })
+            .collect();
+        println!(
+            "{}",
+            json!({
+                "particles": m0.particles, "walls": m0.walls,
+                "reference_particles": r0.fluid, "reference_walls": r0.boundary, "same_counts": same,
+                "steps": a.steps, "dt_s": a.dt_s, "stiffness": a.stiffness, "exponent": a.exponent,
+                "threads": threads, "isa": format!("{isa:?}"), "runs": runs,
+                "median_kitefest_ms_per_step": ours, "median_reference_sim_step_ms": theirs,
+                "median_reference_wall_ms_per_step": theirs_wall, "median_ratio": theirs / ours,
+            })
+        );
+        return Ok(());
+    }
+    let count = |c: Option<usize>| c.map_or("?".to_string(), |n| n.to_string());
+    println!(
+        "sph-block against {}: {} steps of {} s, {threads} threads, pair loops {isa:?}",
+        script.display(),
+        a.steps,
+        a.dt_s
+    );
+    println!(
+        "kitefest: {} fluid and {} wall particles; reference: {} fluid and {} boundary particles{}",
+        m0.particles,
+        m0.walls,
+        count(r0.fluid),
+        count(r0.boundary),
+        if same {
+            " (the same)"
+        } else {
+            " (THE SCENES DIFFER)"
+        }
+    );
+    println!(
+        "{:>4} {:>14} {:>17} {:>18} {:>7}",
+        "run", "kitefest ms", "reference ms", "reference wall ms", "ratio"
+    );
+    for (i, (m, r)) in rows.iter().enumerate() {
+        println!(
+            "{:>4} {:>14.2} {:>17.2} {:>18} {:>7.2}",
+            i + 1,
+            m.ms_per_step,
+            r.sim_step_ms,
+            r.wall_ms.map_or("-".to_string(), |w| format!("{w:.2}")),
+            r.sim_step_ms / m.ms_per_step
+        );
+    }
+    println!(
+        "median: kitefest {ours:.2} ms per step, reference {theirs:.2} ms (wall {}): ratio {:.2}",
+        theirs_wall.map_or("-".to_string(), |w| format!("{w:.2}")),
+        theirs / ours
+    );
+    println!(
+        "kitefest: neighbours per particle {:.1}, search {:.0} %, mean density / rest {:.3}, wall crossings {}",
+        m0.neighbours_per_particle,
+        100.0 * m0.search_share,
+        m0.density_over_rest,
+        m0.crossings
+    );
     Ok(())
 }
 
@@ -189,5 +370,23 @@ fn print_scaling(a: &SphBlockArgs, spec: &BlockSpec, threads: usize) {
             100.0 * m.sort_share,
             100.0 * m.search_share
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_reference_output_is_read_and_a_missing_step_time_is_an_error() {
+        let text = "Number of fluid particles: 28899\nNumber of boundary particles: 42008\n\
+                    Average time: SimStep: 87.812 ms\nAverage time: neighborhood_search: 30.1 ms\n\
+                    WALL_MS_PER_STEP 90.61\n";
+        let r = parse_reference(text).expect("parsed");
+        assert_eq!(r.fluid, Some(28_899));
+        assert_eq!(r.boundary, Some(42_008));
+        assert!((r.sim_step_ms - 87.812).abs() < 1e-9 && r.wall_ms == Some(90.61));
+        let e = parse_reference("Number of fluid particles: 10\n").expect_err("no SimStep");
+        assert!(e.to_string().contains("SimStep"), "{e}");
     }
 }

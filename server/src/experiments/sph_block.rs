@@ -7,7 +7,7 @@
 
 use std::time::Instant;
 
-use glam::Vec3;
+use glam::{DVec3, Vec3};
 
 use crate::sim::wind::ambient::{AmbientWind, WindParams};
 use crate::sim::wind::sph::akinci::SensorSet;
@@ -34,7 +34,8 @@ pub struct BlockSpec {
     pub isa: PairIsa,
 }
 
-/// Block dimensions (nx, ny, nz) with nx = nz = 2 ny - 1 + k holding about `n` particles.
+/// Block dimensions (nx, ny, nz) with nx = nz about twice ny holding about `n` particles; 28 899
+/// gives the reference's 39 x 19 x 39 (its 2 x 1 x 2 m block at a spacing of 0.05 m).
 pub fn block_dims(n: usize) -> (usize, usize, usize) {
     if n == 28_899 {
         return (39, 19, 39);
@@ -42,6 +43,138 @@ pub fn block_dims(n: usize) -> (usize, usize, usize) {
     let ny = ((n as f64 / 4.0).cbrt()).round().max(1.0) as usize;
     let nx = ((n as f64 / ny as f64).sqrt()).round().max(1.0) as usize;
     (nx, ny, nx)
+}
+
+/// The container of the reference scene, SPlisHSPlasH's `UnitBox.obj` (a unit cube of 12
+/// triangles), vertices and triangles in the file's order (0-based), so its regular triangle
+/// sampling visits the same edges and faces.
+const UNIT_BOX_VERTICES: [[f64; 3]; 8] = [
+    [-0.5, -0.5, 0.5],
+    [0.5, -0.5, 0.5],
+    [-0.5, 0.5, 0.5],
+    [0.5, 0.5, 0.5],
+    [-0.5, 0.5, -0.5],
+    [0.5, 0.5, -0.5],
+    [-0.5, -0.5, -0.5],
+    [0.5, -0.5, -0.5],
+];
+const UNIT_BOX_FACES: [[usize; 3]; 12] = [
+    [0, 1, 2],
+    [2, 1, 3],
+    [2, 3, 4],
+    [4, 3, 5],
+    [4, 5, 6],
+    [6, 5, 7],
+    [6, 7, 0],
+    [0, 7, 1],
+    [1, 7, 3],
+    [3, 7, 5],
+    [6, 0, 4],
+    [4, 0, 2],
+];
+
+/// Regular triangle sampling of a triangle mesh at a largest spacing `d`, as SPlisHSPlasH samples
+/// an Akinci boundary (`samplingMode` 1, at 1.5 particle radii): the vertices; each edge (once)
+/// at ceil(l / d) + 1 points end to end, its end points skipped; each triangle in lines parallel
+/// to its longest edge, ceil(height / d) + 1 lines from that edge to the opposite vertex, each at
+/// ceil(length / d) + 1 points, the edge lines and end points skipped.
+pub fn regular_triangle_sampling(
+    vertices: &[[f64; 3]],
+    faces: &[[usize; 3]],
+    d: f64,
+) -> Vec<[f64; 3]> {
+    use glam::DVec3;
+    let v: Vec<DVec3> = vertices.iter().map(|&p| DVec3::from(p)).collect();
+    let mut out: Vec<DVec3> = v.clone();
+    let mut edges: Vec<(usize, usize)> = faces
+        .iter()
+        .flat_map(|f| (0..3).map(move |c| (f[c].min(f[(c + 1) % 3]), f[c].max(f[(c + 1) % 3]))))
+        .collect();
+    edges.sort_unstable();
+    edges.dedup();
+    for &(a, b) in &edges {
+        let dir = v[b] - v[a];
+        let n = (dir.length() / d).ceil() as usize + 1;
+        if n == 1 {
+            out.push(v[a]);
+            continue;
+        }
+        out.extend((1..n - 1).map(|i| v[a] + dir * (i as f64 / (n - 1) as f64)));
+    }
+    for f in faces {
+        // The longest edge is the base (the first of equal ones).
+        let (mut l2, mut v0, mut base, mut to_top) = (0.0, DVec3::ZERO, DVec3::ZERO, DVec3::ZERO);
+        for c in 0..3 {
+            let e = v[f[(c + 1) % 3]] - v[f[c]];
+            if e.length_squared() > l2 {
+                (l2, v0, base, to_top) =
+                    (e.length_squared(), v[f[c]], e, v[f[(c + 2) % 3]] - v[f[c]]);
+            }
+        }
+        let l = l2.sqrt();
+        let bn = base / l;
+        let h = (to_top - bn * bn.dot(to_top)).length();
+        let lines = (h / d).ceil() as usize + 1;
+        for line in 1..lines.saturating_sub(1) {
+            let alpha = line as f64 / (lines - 1) as f64;
+            let start = v0 + to_top * alpha;
+            let len = (1.0 - alpha) * l;
+            let n = (len / d).ceil() as usize + 1;
+            out.extend(
+                (1..n.saturating_sub(1)).map(|i| start + bn * (i as f64 * len / (n - 1) as f64)),
+            );
+        }
+    }
+    out.into_iter().map(|p| p.to_array()).collect()
+}
+
+/// The reference scene for a block of about `particles` (see [`block_dims`]) of radius `r`
+/// (spacing d = 2 r), in SPlisHSPlasH's layout: a cube container of side 62 d for the 39 x 19 x 39
+/// block (3.1 m at r = 0.025 m; for other blocks in proportion, 1.55 times the block's width),
+/// its floor at y = -d, its walls sampled by [`regular_triangle_sampling`] at 1.5 r (one layer,
+/// normals pointing in); the fluid as SPlisHSPlasH's `FluidBlocks` mode 0 fills the box from
+/// (-L/2 + d, 0, -L/2 + d) to 2 m further (x, z) and 1 m up: a lattice of spacing d starting d
+/// inside the box's corner, so two spacings from the walls. Returns the fluid positions and the
+/// wall sensors (mass 1 each: only ratios enter their volumes).
+pub fn reference_scene(radius_m: f32, particles: usize) -> (Vec<Vec3>, SensorSet) {
+    let (nx, ny, nz) = block_dims(particles);
+    let d = 2.0 * radius_m as f64;
+    let side_d = ((62 * (nx.max(nz) + 1)) as f64 / 40.0)
+        .round()
+        .max((ny + 3) as f64);
+    let side = side_d * d;
+    let centre = DVec3::new(0.0, 0.5 * side - d, 0.0);
+    let lo = centre - DVec3::splat(0.5 * side);
+    let hi = centre + DVec3::splat(0.5 * side);
+    let mesh: Vec<[f64; 3]> = UNIT_BOX_VERTICES
+        .iter()
+        .map(|&p| (DVec3::from(p) * side + centre).to_array())
+        .collect();
+    let mut walls = SensorSet::new();
+    for p in regular_triangle_sampling(&mesh, &UNIT_BOX_FACES, 1.5 * radius_m as f64) {
+        let p = DVec3::from(p);
+        let eps = 1e-6 * side;
+        let mut n = DVec3::ZERO;
+        for a in 0..3 {
+            if (p[a] - lo[a]).abs() < eps {
+                n[a] += 1.0;
+            }
+            if (p[a] - hi[a]).abs() < eps {
+                n[a] -= 1.0;
+            }
+        }
+        walls.push(p.as_vec3(), Vec3::ZERO, 1.0, n.as_vec3(), 0);
+    }
+    let start = DVec3::new(lo.x + 2.0 * d, 0.0 + d, lo.z + 2.0 * d);
+    let mut block = Vec::with_capacity(nx * ny * nz);
+    for k in 0..nz {
+        for j in 0..ny {
+            for i in 0..nx {
+                block.push((start + DVec3::new(i as f64, j as f64, k as f64) * d).as_vec3());
+            }
+        }
+    }
+    (block, walls)
 }
 
 /// CPU time of this process (all threads), s, from /proc/self/stat (Linux; 100 ticks a second):
@@ -75,7 +208,6 @@ pub struct Measured {
 /// Builds the block of `particles` (see [`block_dims`]) in its box and times `a.steps` steps.
 pub fn measure(a: &BlockSpec, particles: usize) -> Measured {
     let d = 2.0 * a.radius_m;
-    let (nx, ny, nz) = block_dims(particles);
     let params = SphParams {
         spacing_m: d,
         support_over_spacing: a.support_m / d,
@@ -89,46 +221,8 @@ pub fn measure(a: &BlockSpec, particles: usize) -> Measured {
     fluid.set_isa(a.isa);
     fluid.gravity = Vec3::new(0.0, -9.81, 0.0);
     fluid.fixed_substeps = Some(1);
-    let mut block = Vec::with_capacity(nx * ny * nz);
-    for k in 0..nz {
-        for j in 0..ny {
-            for i in 0..nx {
-                block.push(Vec3::new(i as f32, j as f32, k as f32) * d);
-            }
-        }
-    }
+    let (block, mut walls) = reference_scene(a.radius_m, particles);
     fluid.add_particles(&block, Vec3::ZERO);
-
-    // A closed box: walls half a spacing outside the block, the lid at twice its height.
-    let lo = Vec3::splat(-0.5 * d);
-    let hi = Vec3::new(nx as f32 - 0.5, 2.0 * ny as f32 - 0.5, nz as f32 - 0.5) * d;
-    let mut walls = SensorSet::new();
-    let count = |l: f32, h: f32| ((h - l) / d).round() as usize + 1;
-    let (cx, cy, cz) = (count(lo.x, hi.x), count(lo.y, hi.y), count(lo.z, hi.z));
-    for k in 0..cz {
-        for j in 0..cy {
-            for i in 0..cx {
-                let on = [
-                    i == 0,
-                    i == cx - 1,
-                    j == 0,
-                    j == cy - 1,
-                    k == 0,
-                    k == cz - 1,
-                ];
-                if !on.iter().any(|&b| b) {
-                    continue;
-                }
-                let p = lo + Vec3::new(i as f32, j as f32, k as f32) * d;
-                let n = Vec3::new(
-                    on[0] as i32 as f32 - on[1] as i32 as f32,
-                    on[2] as i32 as f32 - on[3] as i32 as f32,
-                    on[4] as i32 as f32 - on[5] as i32 as f32,
-                );
-                walls.push(p, Vec3::ZERO, 1.0, n, 0);
-            }
-        }
-    }
     let ambient = AmbientWind::new(WindParams::default());
     let (mut total_s, mut sort_s, mut search_s, mut forces_s, mut integrate_s, mut pairs) =
         (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64, 0u64);

@@ -57,6 +57,9 @@ pub struct SensorSet {
     /// Rate of turn of each sensor's normal, 1/s, from its face's rigid motion (see
     /// [`SensorSet::update_geometry`]).
     pub normal_rates: Vec<Vec3>,
+    /// The inputs of the last [`SensorSet::update_geometry`] and its kernel radius, bit for bit:
+    /// while they stay the same (walls that never move), so do its outputs, and it does nothing.
+    geometry_of: Vec<u32>,
 }
 
 impl SensorSet {
@@ -83,6 +86,34 @@ impl SensorSet {
         self.volumes.clear();
         self.patch_radius_m.clear();
         self.normal_rates.clear();
+        self.geometry_of.clear();
+    }
+
+    /// The inputs of [`SensorSet::update_geometry`] as bits: positions, velocities, normals,
+    /// masses and owners.
+    fn geometry_inputs(&self) -> impl Iterator<Item = u32> + '_ {
+        let v3 = |v: &Vec3| [v.x.to_bits(), v.y.to_bits(), v.z.to_bits()];
+        self.positions
+            .iter()
+            .zip(&self.velocities)
+            .zip(&self.normals)
+            .zip(self.masses.iter().zip(&self.owner))
+            .flat_map(move |(((x, v), n), (m, o))| {
+                let (x, v, n) = (v3(x), v3(v), v3(n));
+                [
+                    x[0],
+                    x[1],
+                    x[2],
+                    v[0],
+                    v[1],
+                    v[2],
+                    n[0],
+                    n[1],
+                    n[2],
+                    m.to_bits(),
+                    *o,
+                ]
+            })
     }
 
     /// Adds one sensor.
@@ -109,7 +140,9 @@ impl SensorSet {
         self.forces.iter().copied().sum()
     }
 
-    /// Sensor volumes (5.13) and patch radii from the current positions, using `grid` as scratch.
+    /// Sensor volumes (5.13) and patch radii from the current positions, using `grid` as scratch,
+    /// and `forces` zeroed. Sensors whose inputs (and the kernel) are bit for bit those of the last
+    /// call keep their outputs: static walls pay for their volumes once.
     pub fn update_geometry(&mut self, k: &Kernels, grid: &mut NeighbourGrid) {
         let n = self.len();
         assert!(
@@ -119,6 +152,18 @@ impl SensorSet {
                 && self.owner.len() == n,
             "sensor arrays must have one entry per sensor"
         );
+        self.forces.clear();
+        self.forces.resize(n, Vec3::ZERO);
+        if self.volumes.len() == n
+            && self.geometry_of.len() == 11 * n + 1
+            && self
+                .geometry_inputs()
+                .chain([k.h_m.to_bits()])
+                .eq(self.geometry_of.iter().copied())
+        {
+            // The same sensors as last time (static walls): the same volumes, patches and rates.
+            return;
+        }
         grid.build(&self.positions, k.h_m);
         let grid = &*grid;
         let pos = &self.positions;
@@ -179,8 +224,10 @@ impl SensorSet {
                     0.5 * k.h_m
                 };
             });
-        self.forces.clear();
-        self.forces.resize(n, Vec3::ZERO);
+        let mut key = std::mem::take(&mut self.geometry_of);
+        key.clear();
+        key.extend(self.geometry_inputs().chain([k.h_m.to_bits()]));
+        self.geometry_of = key;
     }
 }
 

@@ -40,6 +40,9 @@ pub struct NeighbourGrid {
     pub cell_start: Vec<u32>,
     /// Input ids in cell order.
     pub sorted: Vec<u32>,
+    /// The cell edge asked for and the points of the last [`NeighbourGrid::build_unless_same`],
+    /// bit for bit (empty after a plain build).
+    built_from: Vec<u32>,
 }
 
 impl NeighbourGrid {
@@ -56,8 +59,28 @@ impl NeighbourGrid {
         self.sorted.is_empty()
     }
 
+    /// [`NeighbourGrid::build`], unless the grid was last built by this call from the same points
+    /// and cell edge, bit for bit (sensors that do not move: the grid would come out the same).
+    pub fn build_unless_same(&mut self, positions: &[Vec3], cell_m: f32) {
+        let bits = || {
+            std::iter::once(cell_m.to_bits()).chain(
+                positions
+                    .iter()
+                    .flat_map(|p| [p.x, p.y, p.z].map(f32::to_bits)),
+            )
+        };
+        if self.built_from.len() == 3 * positions.len() + 1
+            && bits().eq(self.built_from.iter().copied())
+        {
+            return;
+        }
+        self.build(positions, cell_m);
+        self.built_from.extend(bits());
+    }
+
     /// Sorts `positions` into cells of edge about `cell_m` over their bounding box.
     pub fn build(&mut self, positions: &[Vec3], cell_m: f32) {
+        self.built_from.clear();
         assert!(
             cell_m > 0.0 && cell_m.is_finite(),
             "grid cell edge must be positive, got {cell_m}"

@@ -83,6 +83,9 @@ struct Chunk {
     nbr: Vec<u32>,
     sen_start: Vec<u32>,
     sen: Vec<u32>,
+    /// Whether a sensor lay within h of each particle at the search (before a buffer particle's
+    /// lists are dropped): one that had none cannot reach the sheet in a short sub-step.
+    near_sheet: Vec<bool>,
     /// The last candidate ranges of this chunk's search.
     ranges: RangeCache,
     /// (sensor, force of this chunk's particle on it, N), in particle order.
@@ -136,6 +139,8 @@ pub struct SphWind {
     stencil: Option<(f32, Stencil)>,
     sensor_stencil: Option<(f32, Stencil)>,
     sensor_grid: NeighbourGrid,
+    /// Scratch of `SensorSet::update_geometry`.
+    geometry_grid: NeighbourGrid,
     sensor_x0: Vec<Vec3>,
     sensor_x1: Vec<Vec3>,
     /// Sensor normals at the start and end of the sub-step (the sheet turns with the kite).
@@ -204,6 +209,7 @@ impl SphWind {
             stencil: None,
             sensor_stencil: None,
             sensor_grid: NeighbourGrid::new(),
+            geometry_grid: NeighbourGrid::new(),
             sensor_x0: Vec::new(),
             sensor_x1: Vec::new(),
             sensor_n0: Vec::new(),
@@ -323,9 +329,7 @@ impl SphWind {
         );
         let t_start = Instant::now();
         let mut stats = StepStats::default();
-        let mut sensor_scratch = std::mem::take(&mut self.sensor_grid);
-        sensors.update_geometry(&self.kernels, &mut sensor_scratch);
-        self.sensor_grid = sensor_scratch;
+        sensors.update_geometry(&self.kernels, &mut self.geometry_grid);
         self.sensor_acc.clear();
         self.sensor_acc.resize(sensors.len(), [0.0; 3]);
         self.inflow = None;

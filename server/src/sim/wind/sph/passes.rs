@@ -82,7 +82,8 @@ impl SphWind {
     pub(super) fn search(&mut self, sensors: &SensorSet) {
         let n = self.n_active;
         let n_chunks = n.div_ceil(CHUNK);
-        self.sensor_grid.build(&self.sensor_x0, self.kernels.h_m);
+        self.sensor_grid
+            .build_unless_same(&self.sensor_x0, self.kernels.h_m);
         let k = self.kernels;
         let m = self.mass_kg;
         let rho0 = self.rest_density;
@@ -133,6 +134,7 @@ impl SphWind {
                 ch.ranges.clear();
                 ch.sen_start.clear();
                 ch.sen.clear();
+                ch.near_sheet.clear();
                 let mut len = 0usize;
                 let lo = ci * CHUNK;
                 for li in 0..rho.len() {
@@ -158,6 +160,7 @@ impl SphWind {
                             }
                         }
                     });
+                    ch.near_sheet.push(nearest != u32::MAX);
                     if hide && nearest != u32::MAX {
                         // The sheet hides the particles on its other face: a neighbour whose
                         // line from this particle meets the nearest sensor's plane within a
@@ -359,7 +362,8 @@ impl SphWind {
     pub(super) fn integrate(&mut self, dts: f32, sensors: &SensorSet) {
         let n = self.n_active;
         let n_chunks = n.div_ceil(CHUNK);
-        self.sensor_grid.build(&self.sensor_x1, self.kernels.h_m);
+        self.sensor_grid
+            .build_unless_same(&self.sensor_x1, self.kernels.h_m);
         let sv = &sensors.velocities;
         let patch = &sensors.patch_radius_m;
         let reach = patch.iter().copied().fold(0.0f32, f32::max)
@@ -380,6 +384,7 @@ impl SphWind {
                 velocities: sv,
                 patch,
                 reach,
+                h_m: self.kernels.h_m,
                 mass_kg: self.mass_kg,
                 offset: 1e-3 * self.params.spacing_m,
             },
@@ -417,12 +422,13 @@ impl Advance<'_> {
         ch.collisions = 0;
         ch.crossings = 0;
         for (li, (x, v)) in xs.iter_mut().zip(vs.iter_mut()).enumerate() {
-            (*x, *v) = self.particle(first + li, *x, *v, ch);
+            (*x, *v) = self.particle(first + li, li, *x, *v, ch);
         }
     }
 
-    /// Position and velocity of particle `i` (at `x0`, moving at `v0`) after the sub-step.
-    fn particle(&self, i: usize, x0: Vec3, v0: Vec3, ch: &mut Chunk) -> (Vec3, Vec3) {
+    /// Position and velocity of particle `i` (at `x0`, moving at `v0`) after the sub-step;
+    /// `li`: its index in its chunk `ch`.
+    fn particle(&self, i: usize, li: usize, x0: Vec3, v0: Vec3, ch: &mut Chunk) -> (Vec3, Vec3) {
         let mut v = match (self.inflow, self.box_frame) {
             (Some((u, s_end, v_amb)), _) if x0.dot(u) < s_end => v_amb,
             (_, Some(b)) => match b.zone(x0) {
@@ -437,7 +443,12 @@ impl Advance<'_> {
         };
         let mut x1 = x0 + v * self.dts;
         let sheet = &self.sheet;
-        if !sheet.grid.is_empty() {
+        // A crossing passes within a patch of a sensor, so it needs a sensor within the patch
+        // plus both moves (`reach` + |x1 - x0|) of x0 at the start; a particle with none within h
+        // there (the search's finding) is skipped when that is under h, with a margin for
+        // rounding: the check would find nothing.
+        let far = !ch.near_sheet[li] && sheet.reach + (x1 - x0).length() < 0.99 * sheet.h_m;
+        if !sheet.grid.is_empty() && !far {
             // A move the sheet did not stop was just checked; a stopped one is checked again.
             let crossed = sheet.stop(x0, &mut x1, &mut v, ch) && sheet.any_crossing(x0, x1);
             ch.crossings += crossed as u64;
@@ -460,6 +471,8 @@ struct Sheet<'a> {
     velocities: &'a [Vec3],
     patch: &'a [f32],
     reach: f32,
+    /// The kernel support, m: the search found the sensors within it of each particle.
+    h_m: f32,
     mass_kg: f32,
     offset: f32,
 }
