@@ -152,23 +152,29 @@ pub(super) struct Coords {
 
 pub(super) const PAD: usize = 8;
 
-/// The candidate ranges of the last particle searched and their [`NeighbourGrid::stencil_key`]:
-/// the next particle of the same cell (they come in cell order) reuses them.
+/// The candidate ranges of the last two distinct [`NeighbourGrid::stencil_key`]s searched: the
+/// next particles of the same cell (they come in cell order) reuse them. Two, not one: the points
+/// of a cell take two keys where they lie on the cell's lower face (a lattice at rest, whose layers
+/// fall on the faces of cells of twice the spacing, and alternate in id order within a cell), and
+/// one slot then missed on every other particle (measured: `ranges_for` 12 % of the block's step).
 #[derive(Debug, Default)]
 pub(super) struct RangeCache {
-    key: Option<[i32; 4]>,
-    ranges: Vec<(u32, u32)>,
+    keys: [Option<[i32; 4]>; 2],
+    ranges: [Vec<(u32, u32)>; 2],
+    /// The slot to refill on the next miss (the older one).
+    next: usize,
 }
 
 impl RangeCache {
     /// Forgets the ranges (the grid was rebuilt).
     pub fn clear(&mut self) {
-        self.key = None;
-        self.ranges.clear();
+        self.keys = [None; 2];
+        self.next = 0;
     }
 
-    /// The candidate ranges of the cells `stencil` reaches from `xi`: those of the previous
-    /// query when `xi` lies in the same cell (`NeighbourGrid::stencil_key`), else found anew.
+    /// The candidate ranges of the cells `stencil` reaches from `xi`: those of an earlier query
+    /// with the same key (`NeighbourGrid::stencil_key`: the same ranges in the same order), else
+    /// found anew.
     pub fn ranges_for(
         &mut self,
         grid: &NeighbourGrid,
@@ -176,13 +182,18 @@ impl RangeCache {
         xi: Vec3,
     ) -> &[(u32, u32)] {
         let key = grid.stencil_key(xi, stencil);
-        if key.is_none() || key != self.key {
-            self.ranges.clear();
-            let r = &mut self.ranges;
-            grid.for_each_range_stencil(xi, stencil, |s, e| r.push((s as u32, e as u32)));
-            self.key = key;
+        if key.is_some() {
+            if let Some(slot) = self.keys.iter().position(|&k| k == key) {
+                return &self.ranges[slot];
+            }
         }
-        &self.ranges
+        let slot = self.next;
+        self.next = 1 - slot;
+        let r = &mut self.ranges[slot];
+        r.clear();
+        grid.for_each_range_stencil(xi, stencil, |s, e| r.push((s as u32, e as u32)));
+        self.keys[slot] = key;
+        &self.ranges[slot]
     }
 }
 
