@@ -54,11 +54,12 @@ pub fn run(a: ChartArgs) -> anyhow::Result<()> {
     let t0 = Instant::now();
     let mut sections = Vec::new();
     type Section = fn(&ChartCtx) -> anyhow::Result<String>;
-    let all: [(&str, Section); 4] = [
+    let all: [(&str, Section); 5] = [
         ("lines", super::line_exp::chart_section),
         ("aerodynamics", super::aero_exp::chart_section),
         ("flight", super::flight_exp::chart_section),
         ("SPH stability", super::sph_stability::chart_section),
+        ("SPH against SPlisHSPlasH", super::sph_block::chart_section),
     ];
     let tty = std::io::stderr().is_terminal();
     for (name, section) in all {

@@ -325,6 +325,85 @@ fn side_by_side(
     Ok(())
 }
 
+/// The file under the charts' directory that `kitefest chart` reads the side-by-side runs from:
+/// a JSON array of `kitefest bench sph-block --reference SCRIPT --json` outputs (one per thread
+/// count). The reference code is not part of the project, so the chart does not run it; it
+/// renders the recorded runs.
+pub const REFERENCE_RUNS: &str = "sph_block_reference.json";
+
+/// The RESULTS.md section of the side-by-side runs recorded in [`REFERENCE_RUNS`].
+pub fn chart_section(ctx: &super::chart::ChartCtx) -> anyhow::Result<String> {
+    let path = ctx.dir.join(REFERENCE_RUNS);
+    let mut md = String::from("## 5. The SPH solver against SPlisHSPlasH\n\n");
+    md += "`kitefest bench sph-block` steps the reference's scene: SPlisHSPlasH's (2.19.0) WCSPH block \
+           with Akinci boundaries, a 2 x 1 x 2 m block of 28 899 fluid particles (radius 0.025 m, \
+           support 0.1 m, Poly6 density, Spiky pressure gradient) two spacings inside a 3.1 m cube whose \
+           whole surface is one layer of 42 008 wall particles (regular triangle sampling at 1.5 \
+           radii), gravity on, p = 50 000 (rho / rho_0 - 1) Pa, dt = 0.0005 s, 100 steps. \
+           `--reference SCRIPT` runs a script that runs the reference on the same scene with the same \
+           thread count, alternately with ours, and prints both, their ratio and the medians; the \
+           reference's figure is its own `SimStep` timer. Both clamp the pressure at zero. What differs: the \
+           reference's particle mass is 0.8 d^3 rho_0 and it has no viscosity here; ours takes rho_0 \
+           from the lattice and has the thesis' viscosity and Monaghan's artificial viscosity (the SPH \
+           wind's solver as it is). Runs recorded in `results/sph_block_reference.json`; \
+           re-record with `RAYON_NUM_THREADS=t kitefest bench sph-block --isa avx2 --reference SCRIPT \
+           --json` for t = 1 and 2 (and `--isa avx512`) and paste the outputs as a JSON array.\n\n";
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(_) => {
+            md += "No runs recorded.\n\n";
+            return Ok(md);
+        }
+    };
+    let runs: Vec<serde_json::Value> =
+        serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    md += "| threads | pair loops | fluid | walls (reference) | kitefest ms per step | SPlisHSPlasH ms per step | ratio | runs | neighbours per particle | mean density / rest | crossings |\n";
+    md += "|---|---|---|---|---|---|---|---|---|---|---|\n";
+    let mut ratios = Vec::new();
+    for r in &runs {
+        let f = |k: &str| r[k].as_f64().unwrap_or(f64::NAN);
+        let first = &r["runs"][0];
+        let ratio = f("median_ratio");
+        ratios.push((
+            r["threads"].as_u64().unwrap_or(0),
+            r["isa"].as_str().unwrap_or("?").to_string(),
+            ratio,
+        ));
+        md += &format!(
+            "| {} | {} | {} | {} ({}) | {:.1} | {:.1} | {:.2} | {} | {:.1} | {:.3} | {} |\n",
+            r["threads"],
+            r["isa"].as_str().unwrap_or("?"),
+            r["particles"],
+            r["walls"],
+            r["reference_walls"],
+            f("median_kitefest_ms_per_step"),
+            f("median_reference_sim_step_ms"),
+            ratio,
+            r["runs"].as_array().map_or(0, |v| v.len()),
+            first["neighbours_per_particle"]
+                .as_f64()
+                .unwrap_or(f64::NAN),
+            first["mean_density_over_rest"].as_f64().unwrap_or(f64::NAN),
+            first["wall_crossings"],
+        );
+    }
+    md += "\nMedians of alternating runs on the shared 2-core machine (the ratio is of the medians).\n\n";
+    let words: Vec<String> = ratios
+        .iter()
+        .map(|(t, isa, x)| {
+            format!(
+                "{x:.2}x on {t} thread{} ({isa})",
+                if *t == 1 { "" } else { "s" }
+            )
+        })
+        .collect();
+    ctx.headline(format!(
+        "SPH solver against SPlisHSPlasH on its WCSPH block (28 899 fluid, 42 008 wall particles): {}.",
+        words.join(", ")
+    ));
+    Ok(md)
+}
+
 /// `--scaling`: the block at 5 000 to 100 000 particles, a table (or JSON rows).
 fn print_scaling(a: &SphBlockArgs, spec: &BlockSpec, threads: usize) {
     let isa = spec.isa;

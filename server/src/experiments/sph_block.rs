@@ -203,6 +203,8 @@ pub struct Measured {
     pub density_over_rest: f64,
     pub crossings: u64,
     pub wall_s: f64,
+    /// [`SphWind::state_hash`] after the last step.
+    pub state_hash: u64,
 }
 
 /// Builds the block of `particles` (see [`block_dims`]) in its box and times `a.steps` steps.
@@ -256,5 +258,92 @@ pub fn measure(a: &BlockSpec, particles: usize) -> Measured {
         density_over_rest: rho_mean / fluid.rest_density() as f64,
         crossings: fluid.total_crossings,
         wall_s,
+        state_hash: fluid.state_hash(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The reference scene has SPlisHSPlasH's counts (its log: 28 899 fluid and 42 008 boundary
+    /// particles for this block), every wall particle on the container's surface with an inward
+    /// normal, none twice, and no point of a face farther than the sampling spacing (1.5 r) from a
+    /// wall particle; the fluid lies two spacings inside the walls.
+    #[test]
+    fn the_reference_scene_has_the_reference_counts_and_covers_the_walls() {
+        let r = 0.025f32;
+        let (fluid, walls) = reference_scene(r, 28_899);
+        assert_eq!(fluid.len(), 28_899);
+        assert_eq!(walls.len(), 42_008);
+        let (lo, hi) = (Vec3::new(-1.55, -0.05, -1.55), Vec3::new(1.55, 3.05, 1.55));
+        let mut seen = std::collections::HashSet::new();
+        for (p, n) in walls.positions.iter().zip(&walls.normals) {
+            let on = (0..3).any(|a| (p[a] - lo[a]).abs() < 1e-5 || (p[a] - hi[a]).abs() < 1e-5);
+            let inside = p.cmpge(lo - 1e-5).all() && p.cmple(hi + 1e-5).all();
+            assert!(on && inside, "wall particle {p} off the container");
+            assert!(
+                (*p + *n * 0.1 - Vec3::new(0.0, 1.5, 0.0)).length()
+                    < (*p - Vec3::new(0.0, 1.5, 0.0)).length(),
+                "normal {n} at {p} points out"
+            );
+            assert!(seen.insert([p.x, p.y, p.z].map(f32::to_bits)), "{p} twice");
+        }
+        // The floor, probed on a fine grid.
+        let mut grid = crate::sim::wind::sph::grid::NeighbourGrid::new();
+        grid.build(&walls.positions, 0.1);
+        let mut worst = 0.0f32;
+        for i in 0..=100 {
+            for k in 0..=100 {
+                let q = Vec3::new(-1.55 + 0.031 * i as f32, -0.05, -1.55 + 0.031 * k as f32);
+                let mut best = f32::INFINITY;
+                grid.for_each_range(q, 0.1, |s, e| {
+                    for &j in &grid.sorted[s..e] {
+                        best = best.min((walls.positions[j as usize] - q).length());
+                    }
+                });
+                worst = worst.max(best);
+            }
+        }
+        assert!(
+            worst <= 1.5 * r,
+            "a floor point {worst} m from the nearest wall particle"
+        );
+        let gap = fluid
+            .iter()
+            .map(|p| (p.y + 0.05).min(p.x + 1.55).min(p.z + 1.55))
+            .fold(f32::INFINITY, f32::min);
+        assert!((gap - 4.0 * r).abs() < 1e-5, "fluid {gap} m from the walls");
+    }
+
+    /// A smaller block of the same layout, 1 and 2 threads: the same state bit for bit (the
+    /// cached wall volumes and grid included), no crossing, the density near rest.
+    #[test]
+    fn the_block_is_the_same_on_1_and_2_threads() {
+        let spec = BlockSpec {
+            radius_m: 0.025,
+            support_m: 0.1,
+            rest_density: 1000.0,
+            stiffness: 50_000.0,
+            exponent: 1.0,
+            dt_s: 0.0005,
+            steps: 40,
+            isa: PairIsa::best(),
+        };
+        let run = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("thread pool")
+                .install(|| measure(&spec, 4_000))
+        };
+        let (a, b) = (run(1), run(2));
+        assert_eq!(a.state_hash, b.state_hash, "1 and 2 threads differ");
+        assert_eq!(a.crossings, 0);
+        assert!(
+            (a.density_over_rest - 1.0).abs() < 0.1,
+            "mean density / rest {}",
+            a.density_over_rest
+        );
     }
 }
