@@ -16,9 +16,9 @@ pub struct ChartArgs {
     /// Directory of the docs; charts go to `<docs>/results/`.
     #[arg(long, default_value = "docs")]
     pub docs: PathBuf,
-    /// Run one section only (`lines`, `aerodynamics`, `flight` or `sph-stability`) and put it,
+    /// Run one section only (`lines`, `aerodynamics`, `flight`, `sph-stability` or `sph-block`) and put it,
     /// with its summary lines, in place of its part of the existing RESULTS.md; the rest stays.
-    #[arg(long, value_parser = ["lines", "aerodynamics", "flight", "sph-stability"])]
+    #[arg(long, value_parser = ["lines", "aerodynamics", "flight", "sph-stability", "sph-block"])]
     pub only: Option<String>,
 }
 
@@ -57,11 +57,12 @@ pub fn run(a: ChartArgs) -> anyhow::Result<()> {
     };
     let t0 = Instant::now();
     type Section = fn(&ChartCtx) -> anyhow::Result<String>;
-    let all: [(&str, Section); 4] = [
+    let all: [(&str, Section); 5] = [
         ("lines", super::line_exp::chart_section),
         ("aerodynamics", super::aero_exp::chart_section),
         ("flight", super::flight_exp::chart_section),
         ("sph-stability", super::sph_stability::chart_section),
+        ("sph-block", super::sph_block::chart_section),
     ];
     let tty = std::io::stderr().is_terminal();
     // per section: its text and its summary lines
