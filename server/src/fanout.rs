@@ -229,6 +229,15 @@ impl Drop for QueueSender {
 pub struct QueueReceiver(Arc<QueueShared>);
 
 impl QueueReceiver {
+    /// The next frame if its bytes are there (or it was abandoned), without waiting.
+    pub fn try_recv(&mut self) -> Option<Frame> {
+        let mut st = self.0.lock();
+        match st.frames.front() {
+            Some(f) if f.settled() => st.frames.pop_front(),
+            _ => None,
+        }
+    }
+
     /// The next frame once its bytes are there (or it was abandoned: [`Frame::now`] is then
     /// `None`); `None` when the room dropped the queue and it is empty. Cancel-safe: a frame
     /// is taken only when this returns it.

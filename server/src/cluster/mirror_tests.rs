@@ -14,7 +14,7 @@ use super::mirror::{EdgeClient, JoinAt, MirrorCore, RoomOut};
 use super::room_host::test_sink;
 use super::{decode, EventsMsg, StateMsg};
 use crate::config::Limits;
-use crate::fanout::Frame;
+use crate::fanout::{send_queue, QueueReceiver};
 use crate::metrics::RoomMetrics;
 use crate::room::{JoinRequest, PilotPolicy, RoomCore, RoomSetup};
 use crate::room_runner::ChannelLink;
@@ -46,8 +46,8 @@ fn festival_200() -> RoomCore<ChannelLink> {
 }
 
 /// A connection's queue the test reads: the link and its other end.
-fn link() -> (ChannelLink, mpsc::Receiver<Frame>) {
-    let (tx, rx) = mpsc::channel(Limits::default().send_queue_frames);
+fn link() -> (ChannelLink, QueueReceiver) {
+    let (tx, rx) = send_queue(Limits::default().send_queue_frames);
     (
         ChannelLink {
             frames: tx,
@@ -57,8 +57,8 @@ fn link() -> (ChannelLink, mpsc::Receiver<Frame>) {
     )
 }
 
-fn drain(rx: &mut mpsc::Receiver<Frame>, into: &mut Vec<Bytes>) {
-    while let Ok(f) = rx.try_recv() {
+fn drain(rx: &mut QueueReceiver, into: &mut Vec<Bytes>) {
+    while let Some(f) = rx.try_recv() {
         into.push(
             f.now()
                 .expect("frames are filled in by the time the tick returns"),
@@ -315,7 +315,7 @@ fn events_published_while_a_join_reply_is_in_flight_reach_the_new_client() {
     join(&mut room, 3, Role::Spectator, l);
     room.tick();
     feed(&mut edge, &published(&mut prx));
-    let events = |rx: &mut mpsc::Receiver<Frame>| -> Vec<Event> {
+    let events = |rx: &mut QueueReceiver| -> Vec<Event> {
         let mut frames = Vec::new();
         drain(rx, &mut frames);
         frames
