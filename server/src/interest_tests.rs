@@ -76,10 +76,11 @@ impl Client {
     }
 }
 
-fn festival_200() -> (RoomCore<Link>, Arc<RoomMetrics>) {
+/// The festival-200 room as the tests of the snapshot path run it (one physics thread).
+pub(crate) fn festival_200_setup() -> RoomSetup {
     let scene = Scene::from_toml("festival-200", include_str!("../scenes/festival-200.toml"))
         .expect("festival-200 parses");
-    let setup = RoomSetup {
+    RoomSetup {
         name: "festival-200".into(),
         scene,
         policy: PilotPolicy::NewKite,
@@ -92,9 +93,12 @@ fn festival_200() -> (RoomCore<Link>, Arc<RoomMetrics>) {
         room_list: Vec::new(),
         physics_threads: 1,
         close_when_idle: None,
-    };
+    }
+}
+
+fn festival_200() -> (RoomCore<Link>, Arc<RoomMetrics>) {
     let m = Arc::new(RoomMetrics::default());
-    (RoomCore::new(setup, m.clone()), m)
+    (RoomCore::new(festival_200_setup(), m.clone()), m)
 }
 
 fn join(r: &mut RoomCore<Link>, id: u32, version: u16, role: Role) -> (Client, Option<KiteId>) {

@@ -16,33 +16,16 @@ use super::{decode, EventsMsg, StateMsg};
 use crate::config::Limits;
 use crate::fanout::{send_queue, QueueReceiver};
 use crate::metrics::RoomMetrics;
-use crate::room::{JoinRequest, PilotPolicy, RoomCore, RoomSetup};
+use crate::room::{JoinRequest, RoomCore};
 use crate::room_runner::ChannelLink;
-use crate::sim::Scene;
 
 const EPOCH: u64 = 7;
 
 fn festival_200() -> RoomCore<ChannelLink> {
-    let scene = Scene::from_toml(
-        "festival-200",
-        include_str!("../../scenes/festival-200.toml"),
+    RoomCore::new(
+        crate::interest_tests::festival_200_setup(),
+        Arc::new(RoomMetrics::default()),
     )
-    .expect("festival-200 parses");
-    let setup = RoomSetup {
-        name: "festival-200".into(),
-        scene,
-        policy: PilotPolicy::NewKite,
-        server_kites: None,
-        passcode: None,
-        tick_hz: 60.0,
-        snapshot_hz: 30.0,
-        limits: Limits::default(),
-        rooms: vec!["festival-200".into()],
-        room_list: Vec::new(),
-        physics_threads: 1,
-        close_when_idle: None,
-    };
-    RoomCore::new(setup, Arc::new(RoomMetrics::default()))
 }
 
 /// A connection's queue the test reads: the link and its other end.
