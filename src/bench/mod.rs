@@ -8,6 +8,7 @@ pub mod chart;
 pub mod flight_exp;
 pub mod line_exp;
 pub mod plot;
+pub mod room;
 pub mod sph_block;
 pub mod sph_stability;
 pub mod step;
@@ -22,6 +23,9 @@ pub struct BenchArgs {
 pub enum BenchCmd {
     /// Steps per second and ms per step of a scene.
     Step(step::StepArgs),
+    /// A room's tick with N clients on the server's send queues, no sockets: room-thread and
+    /// encoding CPU per tick, bytes per client.
+    Room(room::RoomArgs),
     /// A dense block of SPH fluid at rest in a box of Akinci wall particles.
     SphBlock(sph_block::SphBlockArgs),
     /// One line experiment: a method against the catenary, the chain's mode or a hanging load.
@@ -37,6 +41,7 @@ pub enum BenchCmd {
 pub fn run(a: BenchArgs) -> anyhow::Result<()> {
     match a.which {
         BenchCmd::Step(a) => step::run(a),
+        BenchCmd::Room(a) => room::run(a),
         BenchCmd::SphBlock(a) => sph_block::run(a),
         BenchCmd::Line(a) => line_exp::run(a),
         BenchCmd::Aero(a) => aero_exp::run(a),

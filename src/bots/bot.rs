@@ -21,7 +21,7 @@ pub struct Window {
 
 /// The input of a pilot bot `t` seconds into its script: the hand sweeps sideways, the line
 /// reels in and out slowly, and a tug every 3 s.
-fn scripted_input(t: f64, phase: f64) -> Input {
+pub(crate) fn scripted_input(t: f64, phase: f64) -> Input {
     let sweep = (0.8 * t + phase).cos() as f32;
     Input {
         seq: 0,

@@ -3,7 +3,7 @@
 //!
 //! All bots join first; then every bot measures over the same window of `--seconds`.
 
-mod bot;
+pub(crate) mod bot;
 mod server_metrics;
 mod soak;
 mod stats;
