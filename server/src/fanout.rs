@@ -33,7 +33,7 @@ use kitefest_protocol::quant::{QuantKite, QuantRanges, QuantState};
 use kitefest_protocol::{KiteId, Tick};
 
 use crate::config::Limits;
-use crate::interest::{GroupId, GroupKey, Interest, Shown, TickKites};
+use crate::interest::{kite_positions, GroupId, GroupKey, GroupStates, Interest, Shown, TickKites};
 use crate::metrics::RoomMetrics;
 use crate::room::{ClientLink, LinkError};
 
@@ -189,11 +189,17 @@ impl QueueSender {
     }
 
     pub fn try_send(&self, frame: Frame) -> Result<(), QueueError> {
+        self.try_send_keeping(frame, 0).map(|_| ())
+    }
+
+    /// Queues `frame` if more than `keep` slots are free (a snapshot keeps the slots events
+    /// need), under one lock; returns the slots free after it.
+    pub fn try_send_keeping(&self, frame: Frame, keep: usize) -> Result<usize, QueueError> {
         let mut st = self.0.lock();
         if st.receiver_gone {
             return Err(QueueError::Closed);
         }
-        if st.frames.len() >= self.0.capacity {
+        if st.frames.len() + keep >= self.0.capacity {
             return Err(QueueError::Full);
         }
         let pending = match &frame.0 {
@@ -201,6 +207,7 @@ impl QueueSender {
             _ => None,
         };
         st.frames.push_back(frame);
+        let free = self.0.capacity - st.frames.len();
         // A pending frame wakes the reader when it is filled (`Slot::watch`), a ready one now.
         let waker = if pending.is_none() {
             st.waker.take()
@@ -214,7 +221,7 @@ impl QueueSender {
         if let Some(w) = waker {
             w.wake();
         }
-        Ok(())
+        Ok(free)
     }
 }
 
@@ -290,12 +297,24 @@ pub struct SnapshotPlan {
 }
 
 impl SnapshotPlan {
+    /// A plan whose payloads name the states they show ([`Target::Shown`]).
     pub fn new(tick: Tick, extras: TickExtras) -> Self {
+        Self::with(tick, extras, None)
+    }
+
+    /// A plan whose payloads name group states ([`Target::Group`]) that the job makes first,
+    /// from `prepare`: the encoding thread, not the planning one, refreshes the groups.
+    pub fn deferred(tick: Tick, extras: TickExtras, prepare: Prepare) -> Self {
+        Self::with(tick, extras, Some(prepare))
+    }
+
+    fn with(tick: Tick, extras: TickExtras, prepare: Option<Prepare>) -> Self {
         SnapshotPlan {
             job: EncodeJob {
                 tick,
                 extras,
                 payloads: Vec::new(),
+                prepare,
             },
             payload_index: HashMap::new(),
             frames: HashMap::new(),
@@ -303,17 +322,18 @@ impl SnapshotPlan {
     }
 
     /// The frame for a client of group `group`, which shows `target` this tick, coded against
-    /// `baseline` (the group state of `(group, tick)` it was last queued; none: a keyframe), for
-    /// a client of protocol `version` (1: payload version 1, every kite; 2: payload version 2)
-    /// whose last applied input is `ack_input`. Pending until the job runs.
+    /// `baseline` (the group state of `(group, tick)` it was last queued; none, or a group
+    /// state no longer kept when the job runs: a keyframe), for a client of protocol `version`
+    /// (1: payload version 1, every kite; 2: payload version 2) whose last applied input is
+    /// `ack_input`. Pending until the job runs.
     pub fn frame(
         &mut self,
-        (group, target): (GroupId, &Shown),
-        baseline: Option<((GroupId, Tick), &Shown)>,
+        (group, target): (GroupId, Target),
+        baseline: Option<((GroupId, Tick), Target)>,
         version: u16,
         ack_input: u32,
     ) -> Frame {
-        let base_key = baseline.map(|(k, _)| k);
+        let base_key = baseline.as_ref().map(|(k, _)| *k);
         if let Some(f) = self.frames.get(&(base_key, group, ack_input)) {
             return f.clone();
         }
@@ -323,8 +343,8 @@ impl SnapshotPlan {
             .or_insert_with(|| {
                 self.job.payloads.push(PayloadJob {
                     version,
-                    target: target.clone(),
-                    baseline: baseline.map(|((_, t), s)| (t, s.clone())),
+                    target,
+                    baseline: baseline.map(|((_, t), s)| (t, s)),
                     frames: Vec::new(),
                 });
                 self.job.payloads.len() - 1
@@ -346,17 +366,41 @@ impl SnapshotPlan {
     }
 }
 
-/// A tick's snapshot encodings, ready to run on any thread.
+/// A tick's snapshot encodings, ready to run on any thread. Jobs of one room that refresh its
+/// groups ([`SnapshotPlan::deferred`]) must run in tick order: each group state is made from
+/// the one before.
 pub struct EncodeJob {
     tick: Tick,
     extras: TickExtras,
     payloads: Vec<PayloadJob>,
+    prepare: Option<Prepare>,
+}
+
+/// A state a payload shows or is coded against.
+#[derive(Clone)]
+pub enum Target {
+    /// This state.
+    Shown(Shown),
+    /// The group's state (of the job's tick for a target, of the baseline's tick for a
+    /// baseline), as the job's [`Prepare`] makes and keeps them.
+    Group(GroupId),
+}
+
+/// What a deferred job does before it encodes: the snapshot's group refreshes.
+pub struct Prepare {
+    pub states: Arc<Mutex<GroupStates>>,
+    /// The room's snapshot number (the groups' floor slots count it).
+    pub snapshot: u64,
+    pub kites: Vec<QuantKite>,
+    pub ranges: QuantRanges,
+    /// The groups this snapshot uses, sorted by id.
+    pub used: Vec<(GroupId, GroupKey)>,
 }
 
 struct PayloadJob {
     version: u16,
-    target: Shown,
-    baseline: Option<(Tick, Shown)>,
+    target: Target,
+    baseline: Option<(Tick, Target)>,
     /// The messages around this payload: (input echo, where its bytes go).
     frames: Vec<(u32, Arc<Slot>)>,
 }
@@ -375,18 +419,59 @@ impl EncodeJob {
         self.tick
     }
 
-    /// Encodes every payload once and every message around it once, and fills the frames in.
+    /// Refreshes the groups (a deferred job), then encodes every payload once and every
+    /// message around it once, and fills the frames in.
     pub fn run(mut self) -> EncodeReport {
         let mut report = EncodeReport::default();
+        let prepare = self.prepare.take();
+        let mut states = prepare.as_ref().map(|p| {
+            let mut states = p.states.lock().expect("group states");
+            let kites = TickKites::new(p.kites.clone(), &p.ranges);
+            states.update(self.tick, p.snapshot, &kites, &p.used);
+            states
+        });
+        // Keyframes of a group state, shared by the payloads whose baselines are gone.
+        let mut keyframes: HashMap<GroupId, Arc<Vec<u8>>> = HashMap::new();
         for p in std::mem::take(&mut self.payloads) {
-            let payload = encode_payload(
-                p.version,
-                &p.target,
-                p.baseline.as_ref().map(|(_, s)| s),
-                &self.extras,
-            );
-            report.payloads += 1;
-            let baseline_tick = p.baseline.as_ref().map(|(t, _)| *t);
+            let resolve = |t: &Target, tick: Tick| -> Option<Shown> {
+                match t {
+                    Target::Shown(s) => Some(s.clone()),
+                    Target::Group(g) => {
+                        states.as_deref().and_then(|st| st.shown(*g, tick)).cloned()
+                    }
+                }
+            };
+            let target = resolve(&p.target, self.tick);
+            let baseline = p
+                .baseline
+                .as_ref()
+                .and_then(|(bt, b)| resolve(b, *bt).map(|s| (*bt, s)));
+            let Some(target) = target else {
+                // a group the job did not make: nothing to send (the frames are abandoned)
+                for (_, slot) in p.frames {
+                    slot.fill(None);
+                }
+                continue;
+            };
+            let payload = match (&baseline, &p.target) {
+                (None, Target::Group(g)) => keyframes
+                    .entry(*g)
+                    .or_insert_with(|| {
+                        report.payloads += 1;
+                        Arc::new(encode_payload(p.version, &target, None, &self.extras))
+                    })
+                    .clone(),
+                _ => {
+                    report.payloads += 1;
+                    Arc::new(encode_payload(
+                        p.version,
+                        &target,
+                        baseline.as_ref().map(|(_, s)| s),
+                        &self.extras,
+                    ))
+                }
+            };
+            let baseline_tick = baseline.as_ref().map(|(t, _)| *t);
             for (ack_input, slot) in p.frames {
                 let msg = snapshot_message(self.tick, baseline_tick, ack_input, &payload);
                 report.frames += 1;
@@ -394,6 +479,7 @@ impl EncodeJob {
                 slot.fill(Some(msg));
             }
         }
+        drop(states.take());
         report
     }
 }
@@ -508,10 +594,13 @@ pub fn fan_out<S: Subscriber>(
         state: q,
     } = now;
     let (wind_particles, sensor_forces) = (q.wind_particles, q.sensor_forces);
-    let kites = TickKites::new(q.kites, ranges);
+    let places = KitePlaces {
+        positions: kite_positions(&q.kites, ranges),
+        ids: q.kites.iter().map(|k| k.id).collect(),
+    };
     // Each client's group: version 1 all in one; version 2 by viewpoint cell and own kite.
-    let centre = room_centre(&kites);
-    let mut used: Vec<GroupId> = Vec::with_capacity(clients.len());
+    let centre = room_centre(&places);
+    let mut used: Vec<(GroupId, GroupKey)> = Vec::with_capacity(clients.len());
     let mut client_groups: Vec<Option<GroupId>> = Vec::with_capacity(clients.len());
     for c in clients.iter_mut() {
         if !c.live() {
@@ -522,23 +611,32 @@ pub fn fan_out<S: Subscriber>(
         let (sub, _) = c.subscription();
         let key = group_key(
             interest,
-            &kites,
+            &places,
             centre,
             (version, kite, view, sub.group_key),
         );
         sub.group_key = Some(key);
         let g = interest.group(key);
         client_groups.push(Some(g));
-        used.push(g);
+        used.push((g, key));
     }
-    used.sort_unstable();
-    used.dedup();
-    interest.update(tick, snapshot, &kites, &used);
-    let mut plan = SnapshotPlan::new(
+    used.sort_unstable_by_key(|(g, _)| *g);
+    used.dedup_by_key(|(g, _)| *g);
+    interest.mark_used(tick, &used);
+    metrics.interest_groups.set(interest.group_count() as i64);
+    // The groups' refreshes are the job's: the encoder thread makes them, in tick order.
+    let mut plan = SnapshotPlan::deferred(
         tick,
         TickExtras {
             wind_particles: wind_particles.into(),
             sensor_forces: sensor_forces.into(),
+        },
+        Prepare {
+            states: interest.states(),
+            snapshot,
+            kites: q.kites,
+            ranges: ranges.clone(),
+            used,
         },
     );
     let mut gone = Vec::new();
@@ -547,29 +645,38 @@ pub fn fan_out<S: Subscriber>(
         let Some(g) = g else {
             continue;
         };
-        let Some(target) = interest.shown(g, tick) else {
-            continue;
-        };
         let (version, ack_input) = (c.viewpoint().0, c.ack_input());
         let (sub, link) = c.subscription();
         let baseline = sub
             .last_queued
-            .and_then(|(bg, bt)| interest.shown(bg, bt).map(|s| ((bg, bt), s)));
-        let frame = plan.frame((g, target), baseline, version, ack_input);
+            .map(|(bg, bt)| ((bg, bt), Target::Group(bg)));
+        let frame = plan.frame((g, Target::Group(g)), baseline, version, ack_input);
         match queue_snapshot(sub, link, frame, limits, metrics) {
-            Queued::Yes => sub.last_queued = Some((g, tick)),
-            Queued::Dropped => {}
+            Queued::Yes(free) => {
+                sub.last_queued = Some((g, tick));
+                queued_frames += limits.send_queue_frames.saturating_sub(free);
+            }
+            // a full queue: at least all but the events' reserve
+            Queued::Dropped => {
+                queued_frames += limits
+                    .send_queue_frames
+                    .saturating_sub(limits.event_reserve_frames)
+            }
             Queued::Gone => gone.push(i),
         }
-        queued_frames += limits.send_queue_frames.saturating_sub(link.free_slots());
     }
     metrics.queued_frames.set(queued_frames as i64);
-    metrics.interest_groups.set(interest.group_count() as i64);
     metrics.snapshot_encodings.inc_by(plan.payloads() as u64);
     Fanned {
         job: plan.into_job(),
         gone,
     }
+}
+
+/// The kites of a snapshot tick as the planning needs them: ids (ascending) and positions.
+pub struct KitePlaces {
+    pub ids: Vec<KiteId>,
+    pub positions: Vec<Vec3>,
 }
 
 /// A client's interest group this snapshot, from its (protocol version, own kite, view, last
@@ -578,7 +685,7 @@ pub fn fan_out<S: Subscriber>(
 /// the last group's cell.
 pub fn group_key(
     interest: &Interest,
-    kites: &TickKites,
+    kites: &KitePlaces,
     centre: Vec3,
     (version, kite, view, last): (u16, Option<KiteId>, Option<View>, Option<GroupKey>),
 ) -> GroupKey {
@@ -586,7 +693,7 @@ pub fn group_key(
         return GroupKey::Everything;
     }
     let own_pos = kite
-        .and_then(|k| kites.full.binary_search_by_key(&k, |q| q.id).ok())
+        .and_then(|k| kites.ids.binary_search(&k).ok())
         .map(|i| kites.positions[i]);
     let point = view
         .map(|v| Vec3::from(v.eye))
@@ -606,7 +713,7 @@ pub fn group_key(
 }
 
 /// Centre of the kites' positions (the viewpoint of a spectator that told no view).
-pub fn room_centre(kites: &TickKites) -> Vec3 {
+pub fn room_centre(kites: &KitePlaces) -> Vec3 {
     if kites.positions.is_empty() {
         return Vec3::ZERO;
     }
@@ -614,7 +721,8 @@ pub fn room_centre(kites: &TickKites) -> Vec3 {
 }
 
 enum Queued {
-    Yes,
+    /// Queued; the queue's free slots after it.
+    Yes(usize),
     Dropped,
     Gone,
 }
@@ -629,16 +737,11 @@ fn queue_snapshot<L: ClientLink>(
     limits: &Limits,
     metrics: &RoomMetrics,
 ) -> Queued {
-    let sent = if link.free_slots() <= limits.event_reserve_frames {
-        Err(LinkError::Full)
-    } else {
-        link.try_send(frame)
-    };
-    match sent {
-        Ok(()) => {
+    match link.try_send_keeping(frame, limits.event_reserve_frames) {
+        Ok(free) => {
             sub.dropped_in_row = 0;
             metrics.snapshots_queued.inc();
-            Queued::Yes
+            Queued::Yes(free)
         }
         Err(LinkError::Full) => {
             sub.dropped_in_row += 1;
@@ -684,10 +787,25 @@ mod tests {
     fn frames_are_pending_until_the_job_runs_and_shared_per_baseline_group_and_echo() {
         let (a, b) = (shown(&[1, 2]), shown(&[1, 2, 3]));
         let mut plan = SnapshotPlan::new(12, TickExtras::default());
-        let f1 = plan.frame((1, &b), Some(((1, 10), &a)), 2, 5);
-        let f2 = plan.frame((1, &b), Some(((1, 10), &a)), 2, 5);
-        let f3 = plan.frame((1, &b), Some(((1, 10), &a)), 2, 6);
-        let key = plan.frame((1, &b), None, 2, 5);
+        let f1 = plan.frame(
+            (1, Target::Shown(b.clone())),
+            Some(((1, 10), Target::Shown(a.clone()))),
+            2,
+            5,
+        );
+        let f2 = plan.frame(
+            (1, Target::Shown(b.clone())),
+            Some(((1, 10), Target::Shown(a.clone()))),
+            2,
+            5,
+        );
+        let f3 = plan.frame(
+            (1, Target::Shown(b.clone())),
+            Some(((1, 10), Target::Shown(a.clone()))),
+            2,
+            6,
+        );
+        let key = plan.frame((1, Target::Shown(b.clone())), None, 2, 5);
         assert_eq!(plan.payloads(), 2, "one payload per (baseline, group)");
         assert!(f1.now().is_none(), "pending before the job runs");
         let report = plan.into_job().run();
@@ -713,7 +831,7 @@ mod tests {
     fn a_job_dropped_unrun_abandons_its_frames() {
         let a = shown(&[1]);
         let mut plan = SnapshotPlan::new(3, TickExtras::default());
-        let f = plan.frame((1, &a), None, 2, 0);
+        let f = plan.frame((1, Target::Shown(a.clone())), None, 2, 0);
         drop(plan.into_job());
         let waited = tokio::runtime::Builder::new_current_thread()
             .build()
@@ -726,7 +844,7 @@ mod tests {
         let a = shown(&[1]);
         let (tx, mut rx) = send_queue(3);
         let mut plan = SnapshotPlan::new(3, TickExtras::default());
-        let pending = plan.frame((1, &a), None, 2, 0);
+        let pending = plan.frame((1, Target::Shown(a.clone())), None, 2, 0);
         tx.try_send(pending).expect("room");
         tx.try_send(Frame::ready(Bytes::from_static(b"event")))
             .expect("room");
@@ -778,7 +896,8 @@ mod tests {
         // A frame whose job is dropped unrun is handed over abandoned, not waited on for ever.
         let (tx, mut rx) = send_queue(2);
         let mut plan = SnapshotPlan::new(4, TickExtras::default());
-        tx.try_send(plan.frame((1, &a), None, 2, 0)).expect("room");
+        tx.try_send(plan.frame((1, Target::Shown(a.clone())), None, 2, 0))
+            .expect("room");
         drop(plan.into_job());
         let abandoned = rt.block_on(rx.recv()).expect("the abandoned frame");
         assert!(abandoned.now().is_none());

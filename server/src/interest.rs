@@ -26,7 +26,7 @@
 //! shown state once per baseline and shares the bytes with every client of the group.
 
 use std::collections::{HashMap, VecDeque};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 use glam::Vec3;
 use kitefest_protocol::quant::{QuantKite, QuantRanges};
@@ -95,14 +95,7 @@ pub struct TickKites {
 
 impl TickKites {
     pub fn new(kites: Vec<QuantKite>, ranges: &QuantRanges) -> Self {
-        let positions = kites
-            .iter()
-            .map(|k| {
-                let w = |i: usize| k.words.get(i).copied().unwrap_or(0) as f32;
-                Vec3::from(ranges.position_min)
-                    + Vec3::new(w(0), w(1), w(2)) * ranges.position_step_m
-            })
-            .collect();
+        let positions = kite_positions(&kites, ranges);
         let coarse = kites.iter().map(|k| Arc::new(k.coarse())).collect();
         TickKites {
             full: kites.into_iter().map(Arc::new).collect(),
@@ -110,6 +103,18 @@ impl TickKites {
             positions,
         }
     }
+}
+
+/// The kites' positions as their quantized records give them (the same on a room and on an
+/// edge, which sees only the records).
+pub fn kite_positions(kites: &[QuantKite], ranges: &QuantRanges) -> Vec<Vec3> {
+    kites
+        .iter()
+        .map(|k| {
+            let w = |i: usize| k.words.get(i).copied().unwrap_or(0) as f32;
+            Vec3::from(ranges.position_min) + Vec3::new(w(0), w(1), w(2)) * ranges.position_step_m
+        })
+        .collect()
 }
 
 struct Group {
@@ -121,12 +126,22 @@ struct Group {
     used_at: Tick,
 }
 
-/// Every interest group of a room.
+/// Every interest group of a room, as the room thread sees them: which group each key is, and
+/// when it was last used. The groups' shown states ([`GroupStates`]) are made by whoever runs a
+/// snapshot's encoding (the room's encoder thread), from this directory's choices, in tick
+/// order: the room thread only picks each client's group.
 pub struct Interest {
     cfg: InterestConfig,
-    ids: HashMap<GroupKey, GroupId>,
-    groups: HashMap<GroupId, Group>,
+    ids: HashMap<GroupKey, (GroupId, Tick)>,
     next_id: GroupId,
+    states: Arc<Mutex<GroupStates>>,
+}
+
+/// The groups' shown states and priority accumulators, made each snapshot by
+/// [`GroupStates::update`] for the groups the snapshot uses.
+pub struct GroupStates {
+    cfg: InterestConfig,
+    groups: HashMap<GroupId, Group>,
     /// Work space of [`refresh`], kept between groups and snapshots (no allocation per group).
     scratch: Scratch,
 }
@@ -140,14 +155,23 @@ struct Scratch {
     candidates: Vec<usize>,
 }
 
+/// Snapshots a group is kept unused before it is forgotten (by the directory and the states
+/// alike, on the same rule, so that both forget it on the same snapshot).
+fn keep_after(cfg: &InterestConfig, tick: Tick) -> Tick {
+    tick.saturating_sub(2 * cfg.history as u64 * 4)
+}
+
 impl Interest {
     pub fn new(cfg: InterestConfig) -> Self {
         Interest {
+            states: Arc::new(Mutex::new(GroupStates {
+                cfg: cfg.clone(),
+                groups: HashMap::new(),
+                scratch: Scratch::default(),
+            })),
             cfg,
             ids: HashMap::new(),
-            groups: HashMap::new(),
             next_id: 1,
-            scratch: Scratch::default(),
         }
     }
 
@@ -170,36 +194,39 @@ impl Interest {
 
     /// The group of `key`, made on first use.
     pub fn group(&mut self, key: GroupKey) -> GroupId {
-        if let Some(&id) = self.ids.get(&key) {
+        if let Some(&(id, _)) = self.ids.get(&key) {
             return id;
         }
         let id = self.next_id;
         self.next_id += 1;
-        let centre = match key {
-            GroupKey::Everything => Vec3::ZERO,
-            GroupKey::View { cell, .. } => {
-                (glam::IVec3::from(cell).as_vec3() + 0.5) * self.cfg.cell_m
-            }
-        };
-        self.ids.insert(key, id);
-        self.groups.insert(
-            id,
-            Group {
-                key,
-                centre,
-                acc: Vec::new(),
-                history: VecDeque::new(),
-                used_at: 0,
-            },
-        );
+        self.ids.insert(key, (id, 0));
         id
     }
 
     /// Number of groups (for metrics and tests).
     pub fn group_count(&self) -> usize {
-        self.groups.len()
+        self.ids.len()
     }
 
+    /// Marks the groups of `used` (sorted by id) used at `tick` and forgets those unused for
+    /// long, as [`GroupStates::update`] of the same snapshot will.
+    pub fn mark_used(&mut self, tick: Tick, used: &[(GroupId, GroupKey)]) {
+        for (_, key) in used {
+            if let Some(e) = self.ids.get_mut(key) {
+                e.1 = tick;
+            }
+        }
+        let keep_after = keep_after(&self.cfg, tick);
+        self.ids.retain(|_, (_, used_at)| *used_at >= keep_after);
+    }
+
+    /// The groups' states, shared with the encodings that make them.
+    pub fn states(&self) -> Arc<Mutex<GroupStates>> {
+        self.states.clone()
+    }
+}
+
+impl GroupStates {
     /// The state group `id` showed at `tick`, if still kept.
     pub fn shown(&self, id: GroupId, tick: Tick) -> Option<&Shown> {
         let g = self.groups.get(&id)?;
@@ -211,12 +238,22 @@ impl Interest {
     }
 
     /// Makes the shown state of tick `tick`, the room's snapshot number `n` (its floor slots),
-    /// for every group in `used`; groups unused for `history` snapshots are dropped.
-    pub fn update(&mut self, tick: Tick, n: u64, kites: &TickKites, used: &[GroupId]) {
-        for id in used {
-            let Some(g) = self.groups.get_mut(id) else {
-                continue;
-            };
+    /// for every group in `used` (made on first use); groups unused for long are dropped.
+    pub fn update(&mut self, tick: Tick, n: u64, kites: &TickKites, used: &[(GroupId, GroupKey)]) {
+        for &(id, key) in used {
+            let cell_m = self.cfg.cell_m;
+            let g = self.groups.entry(id).or_insert_with(|| Group {
+                key,
+                centre: match key {
+                    GroupKey::Everything => Vec3::ZERO,
+                    GroupKey::View { cell, .. } => {
+                        (glam::IVec3::from(cell).as_vec3() + 0.5) * cell_m
+                    }
+                },
+                acc: Vec::new(),
+                history: VecDeque::new(),
+                used_at: 0,
+            });
             if g.used_at == tick && g.history.back().is_some_and(|(t, _)| *t == tick) {
                 continue;
             }
@@ -232,18 +269,8 @@ impl Interest {
                 g.history.pop_front();
             }
         }
-        let keep_after = tick.saturating_sub(2 * self.cfg.history as u64 * 4);
-        let stale: Vec<GroupId> = self
-            .groups
-            .iter()
-            .filter(|(_, g)| g.used_at < keep_after)
-            .map(|(id, _)| *id)
-            .collect();
-        for id in stale {
-            if let Some(g) = self.groups.remove(&id) {
-                self.ids.remove(&g.key);
-            }
-        }
+        let keep_after = keep_after(&self.cfg, tick);
+        self.groups.retain(|_, g| g.used_at >= keep_after);
     }
 }
 

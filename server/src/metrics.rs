@@ -71,8 +71,8 @@ pub struct RoomMetrics {
     /// thread, or on the room thread where a room encodes inline (then it is part of
     /// `snapshot_send_cpu_ns` too).
     pub snapshot_encode_cpu_ns: Counter,
-    /// Snapshot ticks the room thread encoded itself because its encoder thread was behind.
-    pub encodes_inline: Counter,
+    /// Snapshot ticks whose room thread waited for its encoder thread (2 encodings behind).
+    pub encoder_waits: Counter,
     /// Bytes written to clients' WebSockets (payloads of binary frames).
     pub bytes_sent: Counter,
     pub frames_sent: Counter,
@@ -371,10 +371,10 @@ const PER_ROOM: [PerRoom; 21] = [
         |m| &m.snapshot_encode_cpu_ns,
     ),
     (
-        "kitefest_snapshot_encodes_inline",
-        "Snapshot ticks encoded on the room thread because its encoder was behind.",
+        "kitefest_snapshot_encoder_waits",
+        "Snapshot ticks whose room thread waited for its encoder thread (2 encodings behind).",
         MetricType::Counter,
-        |m| &m.encodes_inline,
+        |m| &m.encoder_waits,
     ),
     (
         "kitefest_send_queue_frames",

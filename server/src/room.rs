@@ -47,6 +47,15 @@ pub trait ClientLink {
     /// Queues a frame; a snapshot's may still be pending ([`Frame::wait`]) and is filled in
     /// by the tick's [`EncodeJob`].
     fn try_send(&mut self, frame: Frame) -> Result<(), LinkError>;
+    /// Queues a frame if more than `keep` slots are free; returns the slots free after it. (A
+    /// link whose queue is shared overrides this to check and queue under one lock.)
+    fn try_send_keeping(&mut self, frame: Frame, keep: usize) -> Result<usize, LinkError> {
+        if self.free_slots() <= keep {
+            return Err(LinkError::Full);
+        }
+        self.try_send(frame)?;
+        Ok(self.free_slots())
+    }
     /// Tells the connection to close with `code`; the room forgets the client right after.
     fn kick(&mut self, code: ErrorCode, reason: String);
 }
@@ -196,6 +205,12 @@ pub struct RoomCore<L> {
     world: World,
     /// World steps per room tick (the scene's `dt_s` divides the tick exactly).
     substeps: u32,
+    /// Room ticks per world step, for a scene whose step is longer than the tick (1 otherwise):
+    /// the world steps on one tick of every `ticks_per_step`, placed between the snapshot ticks
+    /// where it can be (see [`RoomCore::tick`]).
+    ticks_per_step: u32,
+    /// Whether the last tick stepped the world.
+    stepped: bool,
     tick: Tick,
     /// Snapshots made so far: the next one's number (the interest groups' floor slots).
     snapshots: u64,
@@ -223,13 +238,24 @@ pub struct RoomCore<L> {
 impl<L: ClientLink> RoomCore<L> {
     pub fn new(mut setup: RoomSetup, metrics: Arc<RoomMetrics>) -> Self {
         let tick_dt = 1.0 / setup.tick_hz;
-        // A finer scene step is kept (SPH needs it) and rounded so that it divides the tick.
-        let substeps = (tick_dt / setup.scene.dt_s - 1e-3).ceil().max(1.0) as u32;
-        setup.scene.dt_s = tick_dt / substeps as f32;
+        // A finer scene step is kept (SPH needs it) and rounded so that it divides the tick; a
+        // coarser one (a scene that needs no more, as the 200-kite festival at 30 Hz) is
+        // rounded to a whole number of ticks, so the world keeps real time.
+        let (substeps, ticks_per_step) = if setup.scene.dt_s > 1.5 * tick_dt {
+            (1, (setup.scene.dt_s / tick_dt).round() as u32)
+        } else {
+            (
+                (tick_dt / setup.scene.dt_s - 1e-3).ceil().max(1.0) as u32,
+                1,
+            )
+        };
+        setup.scene.dt_s = tick_dt * ticks_per_step as f32 / substeps as f32;
         let world = World::from_scene(&setup.scene);
         let mut room = RoomCore {
             world,
             substeps,
+            ticks_per_step,
+            stepped: false,
             tick: 0,
             snapshots: 0,
             // The first tick sends a snapshot, then one every tick_hz / snapshot_hz ticks.
@@ -680,18 +706,13 @@ impl<L: ClientLink> RoomCore<L> {
     /// snapshot went out.
     pub fn tick(&mut self) -> bool {
         self.expire_held();
-        let inputs = self.gather_inputs();
-        let mut tug_inputs = inputs.clone();
-        for (id, input) in &mut tug_inputs {
-            if let Some(c) = self.clients.iter_mut().find(|c| c.kite == Some(*id)) {
-                input.tug = std::mem::take(&mut c.tug_pending);
-            }
-        }
-        for s in 0..self.substeps {
-            self.world.step(if s == 0 { &tug_inputs } else { &inputs });
-        }
-        for c in &mut self.clients {
-            c.seq_applied = c.seq_received;
+        // With a step of several ticks the world steps on the last tick of each group: the
+        // snapshots, from the first tick on, fall on the others where the rates allow (at
+        // 30 steps and 30 snapshots a second of 60 ticks they alternate), so that a tick does
+        // the physics or a snapshot's planning, not both.
+        self.stepped = (self.tick + 1).is_multiple_of(self.ticks_per_step as u64);
+        if self.stepped {
+            self.step_world();
         }
         self.tick += 1;
         for e in self.world.drain_events() {
@@ -714,6 +735,33 @@ impl<L: ClientLink> RoomCore<L> {
         }
         self.flush_events();
         snapshot
+    }
+
+    /// Whether the last [`RoomCore::tick`] stepped the world (a scene whose step is several
+    /// ticks long steps on one tick of them).
+    pub fn last_tick_stepped(&self) -> bool {
+        self.stepped
+    }
+
+    /// One world step (in `substeps`) under the pilots' inputs, a pending tug in the first.
+    fn step_world(&mut self) {
+        let inputs = self.gather_inputs();
+        let mut tug_inputs = inputs.clone();
+        // The pilots' tugs, taken once: `gather_inputs` lists the pilots' kites first, in the
+        // clients' order.
+        let mut pilots = self.clients.iter_mut().filter(|c| c.kite.is_some());
+        for (id, input) in &mut tug_inputs {
+            match pilots.next() {
+                Some(c) if c.kite == Some(*id) => input.tug = std::mem::take(&mut c.tug_pending),
+                _ => break,
+            }
+        }
+        for s in 0..self.substeps {
+            self.world.step(if s == 0 { &tug_inputs } else { &inputs });
+        }
+        for c in &mut self.clients {
+            c.seq_applied = c.seq_received;
+        }
     }
 
     fn gather_inputs(&self) -> Vec<(KiteId, PilotInput)> {

@@ -99,15 +99,24 @@ pub struct ChannelLink {
     pub kick: Option<oneshot::Sender<Kick>>,
 }
 
+fn link_error(e: QueueError) -> LinkError {
+    match e {
+        QueueError::Full => LinkError::Full,
+        QueueError::Closed => LinkError::Closed,
+    }
+}
+
 impl ClientLink for ChannelLink {
     fn free_slots(&self) -> usize {
         self.frames.capacity()
     }
     fn try_send(&mut self, frame: Frame) -> Result<(), LinkError> {
-        self.frames.try_send(frame).map_err(|e| match e {
-            QueueError::Full => LinkError::Full,
-            QueueError::Closed => LinkError::Closed,
-        })
+        self.frames.try_send(frame).map_err(link_error)
+    }
+    fn try_send_keeping(&mut self, frame: Frame, keep: usize) -> Result<usize, LinkError> {
+        self.frames
+            .try_send_keeping(frame, keep)
+            .map_err(link_error)
     }
     fn kick(&mut self, code: ErrorCode, reason: String) {
         if let Some(k) = self.kick.take() {
@@ -274,8 +283,9 @@ fn room_loop(
 }
 
 /// Snapshot encodings a room's encoder thread may have waiting; beyond them the room thread
-/// encodes a tick itself (the encoder fell behind: the room slows down rather than queue
-/// without bound).
+/// waits for it (the encoder fell behind: the room slows down rather than queue without
+/// bound; it cannot encode a tick itself, as each job refreshes the interest groups from the
+/// one before, in tick order).
 const ENCODE_QUEUE: usize = 2;
 
 /// A room's encoder thread: runs each snapshot tick's [`EncodeJob`], so the room thread only
@@ -303,18 +313,24 @@ impl Encoder {
 
     fn send(&self, job: EncodeJob, metrics: &RoomMetrics) {
         use std::sync::mpsc::TrySendError;
-        match self.jobs.try_send(job) {
-            Ok(()) => {}
-            Err(TrySendError::Full(job)) | Err(TrySendError::Disconnected(job)) => {
-                metrics.encodes_inline.inc();
-                run_encode_job(job, metrics);
+        let job = match self.jobs.try_send(job) {
+            Ok(()) => return,
+            Err(TrySendError::Full(job)) => {
+                metrics.encoder_waits.inc();
+                match self.jobs.send(job) {
+                    Ok(()) => return,
+                    Err(e) => e.0,
+                }
             }
-        }
+            Err(TrySendError::Disconnected(job)) => job,
+        };
+        // the encoder thread is gone (it panicked): every job it took has run or been dropped
+        run_encode_job(job, metrics);
     }
 }
 
 /// CPU time this thread has used (zero where the clock is not available).
-pub(crate) fn thread_cpu_time() -> Duration {
+pub fn thread_cpu_time() -> Duration {
     #[cfg(unix)]
     {
         let mut ts = libc::timespec {
