@@ -27,6 +27,7 @@
 use glam::Vec3;
 use rayon::prelude::*;
 
+use super::bits_key::{BitsKey, Part};
 use super::grid::NeighbourGrid;
 use super::kernels::Kernels;
 use super::SphParams;
@@ -59,7 +60,7 @@ pub struct SensorSet {
     pub normal_rates: Vec<Vec3>,
     /// The inputs of the last [`SensorSet::update_geometry`] and its kernel radius, bit for bit:
     /// while they stay the same (walls that never move), so do its outputs, and it does nothing.
-    geometry_of: Vec<u32>,
+    geometry_of: BitsKey,
 }
 
 impl SensorSet {
@@ -89,31 +90,17 @@ impl SensorSet {
         self.geometry_of.clear();
     }
 
-    /// The inputs of [`SensorSet::update_geometry`] as bits: positions, velocities, normals,
-    /// masses and owners.
-    fn geometry_inputs(&self) -> impl Iterator<Item = u32> + '_ {
-        let v3 = |v: &Vec3| [v.x.to_bits(), v.y.to_bits(), v.z.to_bits()];
-        self.positions
-            .iter()
-            .zip(&self.velocities)
-            .zip(&self.normals)
-            .zip(self.masses.iter().zip(&self.owner))
-            .flat_map(move |(((x, v), n), (m, o))| {
-                let (x, v, n) = (v3(x), v3(v), v3(n));
-                [
-                    x[0],
-                    x[1],
-                    x[2],
-                    v[0],
-                    v[1],
-                    v[2],
-                    n[0],
-                    n[1],
-                    n[2],
-                    m.to_bits(),
-                    *o,
-                ]
-            })
+    /// The inputs of [`SensorSet::update_geometry`] and its kernel radius `h_bits`: positions,
+    /// velocities, normals, masses, owners.
+    fn geometry_inputs<'a>(&'a self, h_bits: &'a [u32; 1]) -> [Part<'a>; 6] {
+        [
+            Part::Vec3s(&self.positions),
+            Part::Vec3s(&self.velocities),
+            Part::Vec3s(&self.normals),
+            Part::F32s(&self.masses),
+            Part::U32s(&self.owner),
+            Part::U32s(h_bits),
+        ]
     }
 
     /// Adds one sensor.
@@ -154,13 +141,8 @@ impl SensorSet {
         );
         self.forces.clear();
         self.forces.resize(n, Vec3::ZERO);
-        if self.volumes.len() == n
-            && self.geometry_of.len() == 11 * n + 1
-            && self
-                .geometry_inputs()
-                .chain([k.h_m.to_bits()])
-                .eq(self.geometry_of.iter().copied())
-        {
+        let h_bits = [k.h_m.to_bits()];
+        if self.volumes.len() == n && self.geometry_of.matches(&self.geometry_inputs(&h_bits)) {
             // The same sensors as last time (static walls): the same volumes, patches and rates.
             return;
         }
@@ -225,8 +207,7 @@ impl SensorSet {
                 };
             });
         let mut key = std::mem::take(&mut self.geometry_of);
-        key.clear();
-        key.extend(self.geometry_inputs().chain([k.h_m.to_bits()]));
+        key.set(&self.geometry_inputs(&h_bits));
         self.geometry_of = key;
     }
 }

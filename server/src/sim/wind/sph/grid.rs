@@ -15,6 +15,8 @@
 use glam::Vec3;
 use rayon::prelude::*;
 
+use super::bits_key::{BitsKey, Part};
+
 /// Grids with more cells than this get coarser cells (still correct, only more candidates), so a
 /// stray point far away cannot make the grid eat memory.
 const MAX_CELLS: usize = 1 << 22;
@@ -42,7 +44,7 @@ pub struct NeighbourGrid {
     pub sorted: Vec<u32>,
     /// The cell edge asked for and the points of the last [`NeighbourGrid::build_unless_same`],
     /// bit for bit (empty after a plain build).
-    built_from: Vec<u32>,
+    built_from: BitsKey,
 }
 
 impl NeighbourGrid {
@@ -62,20 +64,13 @@ impl NeighbourGrid {
     /// [`NeighbourGrid::build`], unless the grid was last built by this call from the same points
     /// and cell edge, bit for bit (sensors that do not move: the grid would come out the same).
     pub fn build_unless_same(&mut self, positions: &[Vec3], cell_m: f32) {
-        let bits = || {
-            std::iter::once(cell_m.to_bits()).chain(
-                positions
-                    .iter()
-                    .flat_map(|p| [p.x, p.y, p.z].map(f32::to_bits)),
-            )
-        };
-        if self.built_from.len() == 3 * positions.len() + 1
-            && bits().eq(self.built_from.iter().copied())
-        {
+        let cell = [cell_m.to_bits()];
+        let parts = [Part::U32s(&cell), Part::Vec3s(positions)];
+        if self.built_from.matches(&parts) {
             return;
         }
         self.build(positions, cell_m);
-        self.built_from.extend(bits());
+        self.built_from.set(&parts);
     }
 
     /// Sorts `positions` into cells of edge about `cell_m` over their bounding box.

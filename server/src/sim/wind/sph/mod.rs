@@ -30,6 +30,7 @@ use kernels::Kernels;
 use pairs::{Coords, Packed, PairIsa, RangeCache};
 
 pub mod akinci;
+mod bits_key;
 pub mod grid;
 pub mod kernels;
 pub mod pairs;
@@ -88,6 +89,9 @@ struct Chunk {
     near_sheet: Vec<bool>,
     /// The last candidate ranges of this chunk's search.
     ranges: RangeCache,
+    /// The same for the sensors: most particles have none near, and the cache makes their empty
+    /// query a key comparison.
+    sensor_ranges: RangeCache,
     /// (sensor, force of this chunk's particle on it, N), in particle order.
     sensor_forces: Vec<(u32, Vec3)>,
     /// (sensor, impulse given to it by stopped particles, N s).

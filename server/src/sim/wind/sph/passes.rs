@@ -132,6 +132,7 @@ impl SphWind {
             .for_each(|(ci, ((((ch, rho), pt), pk), sv))| {
                 ch.nbr_start.clear();
                 ch.ranges.clear();
+                ch.sensor_ranges.clear();
                 ch.sen_start.clear();
                 ch.sen.clear();
                 ch.near_sheet.clear();
@@ -148,8 +149,9 @@ impl SphWind {
                     let sen = &mut ch.sen;
                     let mut sum_s = 0.0;
                     let (mut nearest, mut nearest_r2) = (u32::MAX, f32::INFINITY);
-                    sgrid.for_each_range_stencil(xi, sensor_stencil, |s, e| {
-                        for &kk in &sgrid.sorted[s..e] {
+                    let sensor_ranges = ch.sensor_ranges.ranges_for(sgrid, sensor_stencil, xi);
+                    for &(s, e) in sensor_ranges {
+                        for &kk in &sgrid.sorted[s as usize..e as usize] {
                             let r2 = (xi - sx[kk as usize]).length_squared();
                             if r2 < h2 {
                                 sen.push(kk);
@@ -159,7 +161,7 @@ impl SphWind {
                                 }
                             }
                         }
-                    });
+                    }
                     ch.near_sheet.push(nearest != u32::MAX);
                     if hide && nearest != u32::MAX {
                         // The sheet hides the particles on its other face: a neighbour whose

@@ -152,23 +152,29 @@ pub(super) struct Coords {
 
 pub(super) const PAD: usize = 8;
 
-/// The candidate ranges of the last two distinct [`NeighbourGrid::stencil_key`]s searched: the
-/// next particles of the same cell (they come in cell order) reuse them. Two, not one: the points
-/// of a cell take two keys where they lie on the cell's lower face (a lattice at rest, whose layers
-/// fall on the faces of cells of twice the spacing, and alternate in id order within a cell), and
-/// one slot then missed on every other particle (measured: `ranges_for` 12 % of the block's step).
+/// Keys a [`RangeCache`] holds.
+const RANGE_SLOTS: usize = 4;
+
+/// The candidate ranges of the last [`RANGE_SLOTS`] distinct [`NeighbourGrid::stencil_key`]s
+/// searched: the next particles of the same cell (they come in cell order) reuse them. More than
+/// one: the points of a cell take two keys where they lie on the cell's lower face (a lattice at
+/// rest, whose layers fall on the faces of cells of twice the spacing, and alternate in id order
+/// within a cell), and one slot then missed on every other particle (measured: `ranges_for` 12 %
+/// of the block's step). Four, not two: on the sensors' grid, whose cells are not the particles'
+/// (another origin), the points of one particle cell take up to twelve keys, and two slots missed
+/// on 53 % of the queries of `kitefest bench sph-block` (fluid and walls together).
 #[derive(Debug, Default)]
 pub(super) struct RangeCache {
-    keys: [Option<[i32; 4]>; 2],
-    ranges: [Vec<(u32, u32)>; 2],
-    /// The slot to refill on the next miss (the older one).
+    keys: [Option<[i32; 4]>; RANGE_SLOTS],
+    ranges: [Vec<(u32, u32)>; RANGE_SLOTS],
+    /// The slot to refill on the next miss (the oldest).
     next: usize,
 }
 
 impl RangeCache {
     /// Forgets the ranges (the grid was rebuilt).
     pub fn clear(&mut self) {
-        self.keys = [None; 2];
+        self.keys = [None; RANGE_SLOTS];
         self.next = 0;
     }
 
@@ -188,7 +194,7 @@ impl RangeCache {
             }
         }
         let slot = self.next;
-        self.next = 1 - slot;
+        self.next = (slot + 1) % RANGE_SLOTS;
         let r = &mut self.ranges[slot];
         r.clear();
         grid.for_each_range_stencil(xi, stencil, |s, e| r.push((s as u32, e as u32)));
