@@ -63,14 +63,16 @@ impl NeighbourGrid {
 
     /// [`NeighbourGrid::build`], unless the grid was last built by this call from the same points
     /// and cell edge, bit for bit (sensors that do not move: the grid would come out the same).
-    pub fn build_unless_same(&mut self, positions: &[Vec3], cell_m: f32) {
+    /// Returns whether it built.
+    pub fn build_unless_same(&mut self, positions: &[Vec3], cell_m: f32) -> bool {
         let cell = [cell_m.to_bits()];
         let parts = [Part::U32s(&cell), Part::Vec3s(positions)];
         if self.built_from.matches(&parts) {
-            return;
+            return false;
         }
         self.build(positions, cell_m);
         self.built_from.set(&parts);
+        true
     }
 
     /// Sorts `positions` into cells of edge about `cell_m` over their bounding box.
@@ -289,6 +291,17 @@ impl Stencil {
     }
 }
 
+impl Stencil {
+    /// How many cells from a query point's own cell the stencil's rows reach along x, y and z:
+    /// every cell a query visits lies within these offsets of the point's cell.
+    pub fn cell_extent(&self) -> [i32; 3] {
+        let dx = self.halves.iter().fold(0.0f32, |a, &h| a.max(h)).ceil() as i32;
+        let dy = self.rows.iter().map(|r| r.0.abs()).max().unwrap_or(0);
+        let dz = self.rows.iter().map(|r| r.1.abs()).max().unwrap_or(0);
+        [dx, dy, dz]
+    }
+}
+
 impl NeighbourGrid {
     /// Calls `f(start, end)` for each range `sorted[start..end]` of points in the cells that
     /// `stencil` reaches around `p` (which may lie outside the grid), rows in z then y order, so
@@ -366,7 +379,7 @@ impl NeighbourGrid {
 /// floor as an integer without a call into libm (x86-64 without SSE4.1 has no floor instruction);
 /// saturates far outside the i32 range, which only widens a query's clamped span.
 #[inline(always)]
-fn floor_i(x: f32) -> i32 {
+pub(super) fn floor_i(x: f32) -> i32 {
     let i = x as i32;
     if (i as f32) > x {
         i - 1

@@ -28,12 +28,14 @@ use akinci::SensorSet;
 use grid::{NeighbourGrid, Stencil};
 use kernels::Kernels;
 use pairs::{Coords, Packed, PairIsa, RangeCache};
+use reach_mask::ReachMask;
 
 pub mod akinci;
 mod bits_key;
 pub mod grid;
 pub mod kernels;
 pub mod pairs;
+mod reach_mask;
 
 mod emitter;
 mod params;
@@ -143,6 +145,10 @@ pub struct SphWind {
     stencil: Option<(f32, Stencil)>,
     sensor_stencil: Option<(f32, Stencil)>,
     sensor_grid: NeighbourGrid,
+    /// Where the sensor query of `sensor_stencil` on `sensor_grid` can find a sensor; built once
+    /// the grid is kept from one sub-step's search to the next (static walls), dropped whenever
+    /// the grid is rebuilt.
+    sensor_mask: Option<ReachMask>,
     /// Scratch of `SensorSet::update_geometry`.
     geometry_grid: NeighbourGrid,
     sensor_x0: Vec<Vec3>,
@@ -213,6 +219,7 @@ impl SphWind {
             stencil: None,
             sensor_stencil: None,
             sensor_grid: NeighbourGrid::new(),
+            sensor_mask: None,
             geometry_grid: NeighbourGrid::new(),
             sensor_x0: Vec::new(),
             sensor_x1: Vec::new(),

@@ -17,6 +17,7 @@ use rayon::prelude::*;
 use super::akinci::{crossing, Coupling, SensorSet};
 use super::grid::{NeighbourGrid, Stencil};
 use super::pairs::{pair_forces, Candidates, Packed, PairConsts, PairIsa};
+use super::reach_mask::ReachMask;
 use super::wind_box::{BoxFrame, Zone};
 use super::{Chunk, SphWind, StepStats, CHUNK};
 use crate::sim::wind::ambient::WindAtTime;
@@ -82,8 +83,12 @@ impl SphWind {
     pub(super) fn search(&mut self, sensors: &SensorSet) {
         let n = self.n_active;
         let n_chunks = n.div_ceil(CHUNK);
-        self.sensor_grid
+        let rebuilt = self
+            .sensor_grid
             .build_unless_same(&self.sensor_x0, self.kernels.h_m);
+        if rebuilt {
+            self.sensor_mask = None;
+        }
         let k = self.kernels;
         let m = self.mass_kg;
         let rho0 = self.rest_density;
@@ -114,6 +119,10 @@ impl SphWind {
             self.sensor_stencil = Some((sgrid.cell_m, Stencil::new(k.h_m, sgrid.cell_m)));
         }
         let sensor_stencil = &self.sensor_stencil.as_ref().expect("stencil just built").1;
+        if !rebuilt && self.sensor_mask.is_none() {
+            self.sensor_mask = Some(ReachMask::new(sgrid, sensor_stencil));
+        }
+        let sensor_mask = self.sensor_mask.as_ref();
         let cand = Candidates {
             isa,
             grid,
@@ -149,7 +158,11 @@ impl SphWind {
                     let sen = &mut ch.sen;
                     let mut sum_s = 0.0;
                     let (mut nearest, mut nearest_r2) = (u32::MAX, f32::INFINITY);
-                    let sensor_ranges = ch.sensor_ranges.ranges_for(sgrid, sensor_stencil, xi);
+                    let sensor_ranges = if sensor_mask.is_none_or(|m| m.may_find(xi)) {
+                        ch.sensor_ranges.ranges_for(sgrid, sensor_stencil, xi)
+                    } else {
+                        &[]
+                    };
                     for &(s, e) in sensor_ranges {
                         for &kk in &sgrid.sorted[s as usize..e as usize] {
                             let r2 = (xi - sx[kk as usize]).length_squared();
@@ -364,8 +377,12 @@ impl SphWind {
     pub(super) fn integrate(&mut self, dts: f32, sensors: &SensorSet) {
         let n = self.n_active;
         let n_chunks = n.div_ceil(CHUNK);
-        self.sensor_grid
-            .build_unless_same(&self.sensor_x1, self.kernels.h_m);
+        if self
+            .sensor_grid
+            .build_unless_same(&self.sensor_x1, self.kernels.h_m)
+        {
+            self.sensor_mask = None;
+        }
         let sv = &sensors.velocities;
         let patch = &sensors.patch_radius_m;
         let reach = patch.iter().copied().fold(0.0f32, f32::max)
