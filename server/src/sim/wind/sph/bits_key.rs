@@ -2,14 +2,11 @@
 //! same sensor volumes and the same sensor grid every step, which is known only by comparing
 //! their positions (and more) bit for bit every step.
 //!
-//! [`BitsKey::matches`] compares in blocks whose differences are OR-ed together without a branch
-//! per element, so the compiler vectorises it: the element-wise iterator chains it replaced
-//! (`Iterator::eq` over a `flat_map`) cost 4 % of `kitefest bench sph-block`'s instructions.
+//! [`BitsKey::matches`] compares the arrays' memory as 32-bit words (a `memcmp`): the
+//! element-wise iterator chains it replaced (`Iterator::eq` over a `flat_map`) cost 4 % of
+//! `kitefest bench sph-block`'s instructions.
 
 use glam::Vec3;
-
-/// Elements per block of the comparison (one branch per block).
-const BLOCK: usize = 256;
 
 /// One array of the inputs, compared by the bits of its elements.
 #[derive(Debug, Clone, Copy)]
@@ -29,41 +26,25 @@ impl Part<'_> {
         }
     }
 
-    /// Whether `stored` (of the same length) holds this part's bits.
-    fn same(&self, stored: &[u32]) -> bool {
+    /// The part as 32-bit words.
+    fn as_words(&self) -> &[u32] {
         match *self {
-            Part::Vec3s(v) => same_words(stored, v, |p| [p.x, p.y, p.z].map(f32::to_bits)),
-            Part::F32s(v) => same_words(stored, v, |x| [x.to_bits()]),
-            Part::U32s(v) => same_words(stored, v, |x| [x]),
+            // SAFETY: glam's `Vec3` is `#[repr(C)]` of three `f32` (size 12, align 4, asserted
+            // below), and `f32` and `u32` have the same size and alignment, every bit pattern
+            // being a valid `u32`: the slice is `3 * len` words of the same memory.
+            Part::Vec3s(v) => unsafe { std::slice::from_raw_parts(v.as_ptr().cast(), 3 * v.len()) },
+            // SAFETY: as above, `f32` to `u32`.
+            Part::F32s(v) => unsafe { std::slice::from_raw_parts(v.as_ptr().cast(), v.len()) },
+            Part::U32s(v) => v,
         }
     }
 
     fn extend_into(&self, out: &mut Vec<u32>) {
-        match *self {
-            Part::Vec3s(v) => out.extend(v.iter().flat_map(|p| [p.x, p.y, p.z].map(f32::to_bits))),
-            Part::F32s(v) => out.extend(v.iter().map(|x| x.to_bits())),
-            Part::U32s(v) => out.extend_from_slice(v),
-        }
+        out.extend_from_slice(self.as_words());
     }
 }
 
-/// Whether `stored` holds `words(item)` for each of `items`, in order (lengths already equal).
-#[inline]
-fn same_words<T: Copy, const W: usize>(
-    stored: &[u32],
-    items: &[T],
-    words: impl Fn(T) -> [u32; W],
-) -> bool {
-    stored
-        .chunks(W * BLOCK)
-        .zip(items.chunks(BLOCK))
-        .all(|(s, it)| {
-            s.chunks_exact(W).zip(it).fold(0u32, |acc, (s, &t)| {
-                let w = words(t);
-                (0..W).fold(acc, |a, c| a | (s[c] ^ w[c]))
-            }) == 0
-        })
-}
+const _: () = assert!(std::mem::size_of::<Vec3>() == 12 && std::mem::align_of::<Vec3>() == 4);
 
 /// The inputs of the last computation, bit for bit (empty: none recorded).
 #[derive(Debug, Default, Clone)]
@@ -85,7 +66,7 @@ impl BitsKey {
         let mut at = 0;
         parts.iter().all(|p| {
             let w = p.words();
-            let same = p.same(&self.bits[at..at + w]);
+            let same = self.bits[at..at + w] == *p.as_words();
             at += w;
             same
         })
@@ -109,27 +90,28 @@ mod tests {
         let pts: Vec<Vec3> = (0..1000).map(|i| Vec3::splat(i as f32 * 0.1)).collect();
         let (m, o) = (vec![0.5f32; 1000], vec![3u32; 1000]);
         let mut key = BitsKey::default();
-        let parts =
-            |p: &[Vec3], m: &[f32]| [Part::Vec3s(p), Part::F32s(m), Part::U32s(&o)].to_vec();
+        fn parts<'a>(p: &'a [Vec3], m: &'a [f32], o: &'a [u32]) -> [Part<'a>; 3] {
+            [Part::Vec3s(p), Part::F32s(m), Part::U32s(o)]
+        }
         assert!(
-            !key.matches(&parts(&pts, &m)),
+            !key.matches(&parts(&pts, &m, &o)),
             "an empty key matches nothing"
         );
-        key.set(&parts(&pts, &m));
-        assert!(key.matches(&parts(&pts, &m)));
+        key.set(&parts(&pts, &m, &o));
+        assert!(key.matches(&parts(&pts, &m, &o)));
         // One bit anywhere, -0 for 0, a shorter input, and parts in another order all differ.
         let mut moved = pts.clone();
         moved[777].y = f32::from_bits(moved[777].y.to_bits() ^ 1);
-        assert!(!key.matches(&parts(&moved, &m)));
+        assert!(!key.matches(&parts(&moved, &m, &o)));
         let mut zero = pts.clone();
         zero[0].x = -0.0;
-        assert!(!key.matches(&parts(&zero, &m)));
-        assert!(!key.matches(&parts(&pts[1..], &m)));
+        assert!(!key.matches(&parts(&zero, &m, &o)));
+        assert!(!key.matches(&parts(&pts[1..], &m, &o)));
         let mut heavier = m.clone();
         heavier[999] = 0.6;
-        assert!(!key.matches(&parts(&pts, &heavier)));
+        assert!(!key.matches(&parts(&pts, &heavier, &o)));
         assert!(!key.matches(&[Part::F32s(&m), Part::Vec3s(&pts), Part::U32s(&o)]));
         key.clear();
-        assert!(!key.matches(&parts(&pts, &m)));
+        assert!(!key.matches(&parts(&pts, &m, &o)));
     }
 }
