@@ -25,6 +25,7 @@ use glam::Vec3;
 
 use crate::sim::wind::ambient::AmbientWind;
 use akinci::SensorSet;
+use bits_key::{BitsKey, Part};
 use grid::{NeighbourGrid, Stencil};
 use kernels::Kernels;
 use pairs::{Coords, Packed, PairIsa, RangeCache};
@@ -153,6 +154,8 @@ pub struct SphWind {
     geometry_grid: NeighbourGrid,
     sensor_x0: Vec<Vec3>,
     sensor_x1: Vec<Vec3>,
+    /// The inputs of the last `place_sensors`.
+    placed_from: BitsKey,
     /// Sensor normals at the start and end of the sub-step (the sheet turns with the kite).
     sensor_n0: Vec<Vec3>,
     sensor_n1: Vec<Vec3>,
@@ -223,6 +226,7 @@ impl SphWind {
             geometry_grid: NeighbourGrid::new(),
             sensor_x0: Vec::new(),
             sensor_x1: Vec::new(),
+            placed_from: BitsKey::default(),
             sensor_n0: Vec::new(),
             sensor_n1: Vec::new(),
             sensor_acc: Vec::new(),
@@ -463,8 +467,21 @@ impl SphWind {
         ((dt_s / dt_max).ceil() as u32).clamp(1, p.max_substeps)
     }
 
-    /// Sensor positions at the start and end of the sub-step (moving at their velocities).
+    /// Sensor positions at the start and end of the sub-step (moving at their velocities), unless
+    /// they were placed from the same inputs, bit for bit, last time (static walls).
     fn place_sensors(&mut self, sensors: &SensorSet, t0: f32, t1: f32) {
+        let times = [t0, t1];
+        let inputs = [
+            Part::Vec3s(&sensors.positions),
+            Part::Vec3s(&sensors.velocities),
+            Part::Vec3s(&sensors.normals),
+            Part::Vec3s(&sensors.normal_rates),
+            Part::F32s(&times),
+        ];
+        if self.placed_from.matches(&inputs) {
+            return;
+        }
+        self.placed_from.set(&inputs);
         self.sensor_x0.clear();
         self.sensor_x1.clear();
         for (x, v) in sensors.positions.iter().zip(&sensors.velocities) {

@@ -62,12 +62,17 @@ pub unsafe fn neighbours(
     let lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
     let mut acc = _mm256_setzero_ps();
     let mut n = *len;
+    // The ranges come in increasing order without overlap (rows in z then y order), so they hold
+    // at most the last end less the first start candidates: one room check per particle.
+    if let (Some(&(s0, _)), Some(&(_, e1))) = (ranges.first(), ranges.last()) {
+        let most = (e1 - s0) as usize;
+        if nbr.len() < n + most + PAD {
+            nbr.resize(n + most + PAD + 1024, 0);
+        }
+    }
+    let out = nbr.as_mut_ptr();
     for &(s, e) in ranges {
         let (s, e) = (s as usize, e as usize);
-        if nbr.len() < n + (e - s) + PAD {
-            nbr.resize(n + (e - s) + PAD + 1024, 0);
-        }
-        let out = nbr.as_mut_ptr();
         let mut j = s;
         // The candidates' ids, lane by lane, and the end of the range to mask them against.
         let mut ids = _mm256_add_epi32(_mm256_set1_epi32(s as i32), lanes);
@@ -154,13 +159,23 @@ pub unsafe fn pair_forces(
     let (mut wx, mut wy, mut wz) = (zero, zero, zero);
     let mut max_app = zero;
     let mut idx = [i as u32; 8];
+    let last_v = _mm256_set1_epi32(last as i32);
     for group in list.chunks(8) {
-        // The tail is padded with the particle itself, which adds exactly zero (r = 0 and
-        // v_ij = 0).
-        for (d, &j) in idx.iter_mut().zip(group) {
-            *d = j.min(last);
+        if group.len() == 8 {
+            // Eight ids at once, clamped by an unsigned min.
+            let ids = _mm256_loadu_si256(group.as_ptr() as *const __m256i);
+            _mm256_storeu_si256(
+                idx.as_mut_ptr() as *mut __m256i,
+                _mm256_min_epu32(ids, last_v),
+            );
+        } else {
+            // The tail is padded with the particle itself, which adds exactly zero (r = 0 and
+            // v_ij = 0).
+            for (d, &j) in idx.iter_mut().zip(group) {
+                *d = j.min(last);
+            }
+            idx[group.len()..].fill(i as u32);
         }
-        idx[group.len()..].fill(i as u32);
         let rows = [
             _mm256_load_ps(base.add(8 * idx[0] as usize)),
             _mm256_load_ps(base.add(8 * idx[1] as usize)),
