@@ -22,6 +22,17 @@ static COMPRESS: [[u32; 8]; 256] = {
     t
 };
 
+/// For each 8-bit lane mask, the lanes it keeps.
+static KEPT: [u8; 256] = {
+    let mut t = [0u8; 256];
+    let mut m = 0;
+    while m < 256 {
+        t[m] = (m as u32).count_ones() as u8;
+        m += 1;
+    }
+    t
+};
+
 #[inline(always)]
 unsafe fn hsum(v: __m256) -> f32 {
     let s = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
@@ -71,38 +82,63 @@ pub unsafe fn neighbours(
         }
     }
     let out = nbr.as_mut_ptr();
+    let (pos, xi8) = ((px, py, pz), (xx, xy, xz));
     for &(s, e) in ranges {
         let (s, e) = (s as usize, e as usize);
         let mut j = s;
-        // The candidates' ids, lane by lane, and the end of the range to mask them against.
+        // The candidates' ids, lane by lane, and the end of the range to mask the last eight
+        // against.
         let mut ids = _mm256_add_epi32(_mm256_set1_epi32(s as i32), lanes);
         let (end, eight) = (_mm256_set1_epi32(e as i32), _mm256_set1_epi32(8));
-        while j < e {
-            let dx = _mm256_sub_ps(xx, _mm256_loadu_ps(px.add(j)));
-            let dy = _mm256_sub_ps(xy, _mm256_loadu_ps(py.add(j)));
-            let dz = _mm256_sub_ps(xz, _mm256_loadu_ps(pz.add(j)));
-            let r2 = _mm256_fmadd_ps(dx, dx, _mm256_fmadd_ps(dy, dy, _mm256_mul_ps(dz, dz)));
-            // Lanes past `e` (the next row's particles or the padding) are masked out.
-            let live = _mm256_cmpgt_epi32(end, ids);
-            let inside = _mm256_and_ps(
-                _mm256_cmp_ps(r2, h2v, _CMP_LT_OQ),
-                _mm256_castsi256_ps(live),
-            );
-            let q = _mm256_and_ps(_mm256_sub_ps(h2v, r2), inside);
-            acc = _mm256_fmadd_ps(_mm256_mul_ps(q, q), q, acc);
-            let mask = _mm256_movemask_ps(inside) as usize;
-            let perm = _mm256_loadu_si256(COMPRESS[mask].as_ptr() as *const __m256i);
-            _mm256_storeu_si256(
-                out.add(n) as *mut __m256i,
-                _mm256_permutevar8x32_epi32(ids, perm),
-            );
-            n += mask.count_ones() as usize;
+        while j + 8 <= e {
+            test8::<false>(pos, j, xi8, h2v, ids, end, &mut acc, out, &mut n);
             ids = _mm256_add_epi32(ids, eight);
             j += 8;
+        }
+        if j < e {
+            test8::<true>(pos, j, xi8, h2v, ids, end, &mut acc, out, &mut n);
         }
     }
     *len = n;
     hsum(acc)
+}
+
+/// The candidate test of the eight particles from `j` (ids `ids`) against `xi`: adds (h^2 -
+/// r^2)^3 of those within h to `acc`, appends their ids to `out` from `*n`. With `TAIL`, lanes
+/// at or past `end` (the next row's particles or the padding) are masked out; without, all
+/// eight are in the range.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)] // the loop's registers, passed to be kept in registers
+unsafe fn test8<const TAIL: bool>(
+    (px, py, pz): (*const f32, *const f32, *const f32),
+    j: usize,
+    (xx, xy, xz): (__m256, __m256, __m256),
+    h2v: __m256,
+    ids: __m256i,
+    end: __m256i,
+    acc: &mut __m256,
+    out: *mut u32,
+    n: &mut usize,
+) {
+    let dx = _mm256_sub_ps(xx, _mm256_loadu_ps(px.add(j)));
+    let dy = _mm256_sub_ps(xy, _mm256_loadu_ps(py.add(j)));
+    let dz = _mm256_sub_ps(xz, _mm256_loadu_ps(pz.add(j)));
+    let r2 = _mm256_fmadd_ps(dx, dx, _mm256_fmadd_ps(dy, dy, _mm256_mul_ps(dz, dz)));
+    let mut inside = _mm256_cmp_ps(r2, h2v, _CMP_LT_OQ);
+    if TAIL {
+        inside = _mm256_and_ps(inside, _mm256_castsi256_ps(_mm256_cmpgt_epi32(end, ids)));
+    }
+    let q = _mm256_and_ps(_mm256_sub_ps(h2v, r2), inside);
+    *acc = _mm256_fmadd_ps(_mm256_mul_ps(q, q), q, *acc);
+    let mask = (_mm256_movemask_ps(inside) & 0xff) as usize;
+    let perm = _mm256_loadu_si256(COMPRESS[mask].as_ptr() as *const __m256i);
+    _mm256_storeu_si256(
+        out.add(*n) as *mut __m256i,
+        _mm256_permutevar8x32_epi32(ids, perm),
+    );
+    // A table, not `count_ones`: without the POPCNT feature (not implied by AVX2) that is a
+    // dozen instructions.
+    *n += KEPT[mask] as usize;
 }
 
 /// Eight 8-float rows into eight 8-lane columns.
