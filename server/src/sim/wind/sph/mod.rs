@@ -25,14 +25,18 @@ use glam::Vec3;
 
 use crate::sim::wind::ambient::AmbientWind;
 use akinci::SensorSet;
+use bits_key::{BitsKey, Part};
 use grid::{NeighbourGrid, Stencil};
 use kernels::Kernels;
 use pairs::{Coords, Packed, PairIsa, RangeCache};
+use reach_mask::ReachMask;
 
 pub mod akinci;
+mod bits_key;
 pub mod grid;
 pub mod kernels;
 pub mod pairs;
+mod reach_mask;
 
 mod emitter;
 mod params;
@@ -88,6 +92,9 @@ struct Chunk {
     near_sheet: Vec<bool>,
     /// The last candidate ranges of this chunk's search.
     ranges: RangeCache,
+    /// The same for the sensors: most particles have none near, and the cache makes their empty
+    /// query a key comparison.
+    sensor_ranges: RangeCache,
     /// (sensor, force of this chunk's particle on it, N), in particle order.
     sensor_forces: Vec<(u32, Vec3)>,
     /// (sensor, impulse given to it by stopped particles, N s).
@@ -139,10 +146,16 @@ pub struct SphWind {
     stencil: Option<(f32, Stencil)>,
     sensor_stencil: Option<(f32, Stencil)>,
     sensor_grid: NeighbourGrid,
+    /// Where the sensor query of `sensor_stencil` on `sensor_grid` can find a sensor; built once
+    /// the grid is kept from one sub-step's search to the next (static walls), dropped whenever
+    /// the grid is rebuilt.
+    sensor_mask: Option<ReachMask>,
     /// Scratch of `SensorSet::update_geometry`.
     geometry_grid: NeighbourGrid,
     sensor_x0: Vec<Vec3>,
     sensor_x1: Vec<Vec3>,
+    /// The inputs of the last `place_sensors`.
+    placed_from: BitsKey,
     /// Sensor normals at the start and end of the sub-step (the sheet turns with the kite).
     sensor_n0: Vec<Vec3>,
     sensor_n1: Vec<Vec3>,
@@ -209,9 +222,11 @@ impl SphWind {
             stencil: None,
             sensor_stencil: None,
             sensor_grid: NeighbourGrid::new(),
+            sensor_mask: None,
             geometry_grid: NeighbourGrid::new(),
             sensor_x0: Vec::new(),
             sensor_x1: Vec::new(),
+            placed_from: BitsKey::default(),
             sensor_n0: Vec::new(),
             sensor_n1: Vec::new(),
             sensor_acc: Vec::new(),
@@ -452,8 +467,21 @@ impl SphWind {
         ((dt_s / dt_max).ceil() as u32).clamp(1, p.max_substeps)
     }
 
-    /// Sensor positions at the start and end of the sub-step (moving at their velocities).
+    /// Sensor positions at the start and end of the sub-step (moving at their velocities), unless
+    /// they were placed from the same inputs, bit for bit, last time (static walls).
     fn place_sensors(&mut self, sensors: &SensorSet, t0: f32, t1: f32) {
+        let times = [t0, t1];
+        let inputs = [
+            Part::Vec3s(&sensors.positions),
+            Part::Vec3s(&sensors.velocities),
+            Part::Vec3s(&sensors.normals),
+            Part::Vec3s(&sensors.normal_rates),
+            Part::F32s(&times),
+        ];
+        if self.placed_from.matches(&inputs) {
+            return;
+        }
+        self.placed_from.set(&inputs);
         self.sensor_x0.clear();
         self.sensor_x1.clear();
         for (x, v) in sensors.positions.iter().zip(&sensors.velocities) {
