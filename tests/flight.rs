@@ -497,3 +497,153 @@ fn the_trim_does_not_move_with_the_step() {
         }
     }
 }
+
+/// What a kite's flight on one line gives, averaged over a window: the line's stretch, the
+/// tensions at the hand and the kite, and what the hand should hold by the line's statics.
+struct LinePull {
+    /// Largest stretch of the whole line (arc length over rest length, minus 1) in the window.
+    stretch: f32,
+    /// Largest strain of one segment in the window.
+    segment_strain: f32,
+    hand_n: f64,
+    kite_n: f64,
+    /// `|T_kite d_last + sum f_i|`: the kite's pull along the last segment plus the gravity and
+    /// drag on the line's free nodes (`line::forces::external_forces`, with the nodes'
+    /// velocities from their last step), which a line in steady flight carries to the hand.
+    statics_n: f64,
+    resets: usize,
+}
+
+/// The first kite of `scene` on its line with `method`, `length_m` of `mass_per_length_kg_m`
+/// line, in a steady `wind_m_s`: `settle_s`, then `average_s` averaged.
+fn line_pull(
+    scene_name: &str,
+    method: kitefest_server::sim::line::LineMethod,
+    length_m: f32,
+    mass_per_length_kg_m: f32,
+    wind_m_s: f32,
+    settle_s: f32,
+    average_s: f32,
+) -> LinePull {
+    use kitefest_server::sim::line::forces::external_forces;
+    use kitefest_server::sim::line::{Line, LineEnd, LineEnv};
+    use kitefest_server::sim::wind::ambient::AmbientWind;
+    use kitefest_server::sim::{AIR_DENSITY_KG_M3, GRAVITY_M_S2};
+    let mut sc = scene(scene_name);
+    sc.wind.speed_m_s = wind_m_s;
+    sc.lines[0].method = method;
+    sc.lines[0].length_m = length_m;
+    sc.lines[0].mass_per_length_kg_m = mass_per_length_kg_m;
+    let wind = AmbientWind::new(sc.wind.clone());
+    let spec = &sc.lines[0];
+    let mut w = World::from_scene(&sc);
+    let dt = w.dt();
+    let mut line = Line::new(
+        w.line_params(0).expect("the scene's line").clone(),
+        Vec3::from(spec.hand),
+        Vec3::from(spec.toward),
+        spec.length_m,
+        LineEnd::Free,
+    );
+    let mut resets = 0;
+    for _ in 0..(settle_s / dt).round() as usize {
+        w.step(&[]);
+        resets += w.drain_events().len();
+    }
+    let mut prev = w.kite_views()[0].line_points.clone();
+    let (mut stretch, mut segment_strain) = (0.0f32, 0.0f32);
+    let (mut hand_n, mut kite_n, mut statics_n) = (0.0f64, 0.0f64, 0.0f64);
+    let steps = (average_s / dt).round() as usize;
+    for _ in 0..steps {
+        w.step(&[]);
+        resets += w.drain_events().len();
+        let k = &w.kite_views()[0];
+        let p = &k.line_points;
+        assert_eq!(
+            p.len(),
+            line.positions.len(),
+            "the kite sits on the last node"
+        );
+        let arc: f32 = p.windows(2).map(|s| (s[1] - s[0]).length()).sum();
+        stretch = stretch.max(arc / k.line_length_m - 1.0);
+        segment_strain = segment_strain.max(
+            p.windows(2)
+                .zip(&line.rest_lengths)
+                .map(|(s, l0)| (s[1] - s[0]).length() / l0 - 1.0)
+                .fold(f32::MIN, f32::max),
+        );
+        line.positions.copy_from_slice(p);
+        for ((v, x), x0) in line.velocities.iter_mut().zip(p).zip(&prev) {
+            *v = (*x - *x0) / dt;
+        }
+        prev.copy_from_slice(p);
+        let env = LineEnv {
+            gravity: Vec3::NEG_Y * GRAVITY_M_S2,
+            air_density_kg_m3: AIR_DENSITY_KG_M3,
+            wind: &wind,
+            time_s: w.time_s() as f32,
+            ground_y_m: Some(0.0),
+        };
+        let n = p.len();
+        // the free nodes: not the hand (it holds its own share), not the kite's node
+        let f: Vec3 = external_forces(&line, &env)[1..n - 1].iter().sum();
+        let d_last = (p[n - 1] - p[n - 2]).normalize();
+        statics_n += (k.tension_kite_n * d_last + f).length() as f64;
+        hand_n += k.tension_hand_n as f64;
+        kite_n += k.tension_kite_n as f64;
+    }
+    let m = steps as f64;
+    LinePull {
+        stretch,
+        segment_strain,
+        hand_n: hand_n / m,
+        kite_n: kite_n / m,
+        statics_n: statics_n / m,
+        resets,
+    }
+}
+
+/// Issue 14 item 2: a kite on an XPBD line. The sweeps left each segment `T h^2 / m_node` long
+/// under the kite's pull (`line::xpbd::step`): the thesis kite on its 4 m line stretched it 1.0,
+/// 5.1 and 19.6 % at 8, 20 and 40 m/s. The line must hold its length (under 1 %) and carry
+/// the kite's pull to the hand as its statics say (within 2 %: the kite's pull along the last
+/// segment plus the line's own weight and drag), on the scene's line and on a longer, heavier
+/// one (15 m of 5 g/m, whose weight and drag take 1.7 % off the pull at 8 m/s), as the CSM line
+/// does in the same flights.
+#[test]
+fn a_kite_on_an_xpbd_line_keeps_it_unstretched_and_the_hand_holds_its_pull() {
+    use kitefest_server::sim::line::LineMethod;
+    let mut failures = Vec::new();
+    for (length_m, mass_per_length) in [(4.0, 0.0015), (15.0, 0.005)] {
+        for wind in [8.0, 20.0, 40.0] {
+            for method in [LineMethod::Csm, LineMethod::Xpbd] {
+                let r = line_pull(
+                    "thesis-single-table",
+                    method,
+                    length_m,
+                    mass_per_length,
+                    wind,
+                    10.0,
+                    5.0,
+                );
+                let balance = r.hand_n / r.statics_n - 1.0;
+                let line = format!(
+                    "{method:?} {length_m} m of {} g/m at {wind} m/s: stretch {:.3} % (segment {:.3} %), hand {:.2} N, kite {:.2} N, statics {:.2} N (hand {:+.2} %), {} resets",
+                    1000.0 * mass_per_length,
+                    100.0 * r.stretch,
+                    100.0 * r.segment_strain,
+                    r.hand_n,
+                    r.kite_n,
+                    r.statics_n,
+                    100.0 * balance,
+                    r.resets
+                );
+                println!("{line}");
+                if !(r.stretch < 0.01) || !(balance.abs() < 0.02) || r.resets > 0 {
+                    failures.push(line);
+                }
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+}

@@ -504,12 +504,17 @@ fn flying_tension_stretches_no_segment_past_one_percent() {
     // XPBD: the body inside the sub-steps moves as its own step will move it (see
     // `line::xpbd::step`), so the line carries the pull the body feels and the hand holds what
     // CSM's hand holds (the former coupling told the body half the pull: a hand tension near
-    // twice it). Its stretch is the sweeps' (about T h^2 / m_node per segment: 2.5 % here at
-    // 150 sub-steps), reported, not bounded.
+    // twice it). The sweeps alone left each segment about T h^2 / m_node long (2.5 % here at
+    // 150 sub-steps); the long-range attachments take that out.
     let csm_hand = t_hand;
     let (strain, t_body, t_hand, ok) = fly_body(LineMethod::Xpbd, KiteEnd::Constraint, pull, 20.0);
     println!("flying XPBD: max strain {:.4} %, body tension {t_body:.3} N, hand tension {t_hand:.3} N, finite {ok}", 100.0 * strain);
     assert!(ok, "XPBD line under flying tension went non-finite");
+    assert!(
+        strain < 0.01,
+        "XPBD: a segment stretched {:.3} %",
+        100.0 * strain
+    );
     assert!(
         (t_body / expected - 1.0).abs() < 0.01,
         "XPBD body tension {t_body} N for a pull of {expected} N"
@@ -709,11 +714,11 @@ fn xpbd_sag_error_over_sweeps_and_substeps() {
     let mut failures = Vec::new();
     // (sweeps per sub-step, sub-steps, quoted sag error %, quoted largest strain %)
     for (iterations, substeps, sag_quote, strain_quote) in [
-        (20usize, 1usize, "+205", "37"),
-        (1, 20, "+34", "1.7"),
-        (4, 25, "+7.5", "0.66"),
-        (1, 100, "+2.0", "0.09"),
-        (1, 150, "+0.9", "0.04"),
+        (20usize, 1usize, "+147", "20"),
+        (1, 20, "+26", "1.8"),
+        (4, 25, "+6.4", "0.33"),
+        (1, 100, "+1.8", "0.09"),
+        (1, 150, "+0.8", "0.04"),
     ] {
         let (line, wind, hand) = catenary_line(20.0, 20.4, LineMethod::Xpbd, |p| {
             p.xpbd.iterations = iterations;

@@ -441,14 +441,22 @@ fn every_kite_in_the_room_wears_its_own_colour() {
 #[test]
 fn a_pilot_reeling_in_two_centimetre_segments_at_full_rate_keeps_the_room_running() {
     // regression: several merges in one step underflowed the kite's node and panicked the room.
-    // On the CSM line (the thesis'): an XPBD line of 1500 segments of 2 cm is reset (non-finite)
-    // as it comes in past about 5 m, a fault of the XPBD coupling, not of the reel.
+    // On both line methods: XPBD's line of 1500 segments of 2 cm was reset (non-finite) as it
+    // came in past about 6 m, its sweeps' stretch under the kite (issue 14 item 2, fixed by the
+    // long-range attachments of `line::xpbd`).
+    for method in ["csm", "xpbd"] {
+        reel_in_two_centimetre_segments(method);
+    }
+}
+
+fn reel_in_two_centimetre_segments(method: &str) {
     let scene = SCENE
         .replace("segment_length_m = 2.0", "segment_length_m = 0.02")
-        .replace("method = \"xpbd\"", "method = \"csm\"");
-    assert_ne!(
-        scene, SCENE,
-        "the test scene's segment length is where this test expects it"
+        .replace("method = \"xpbd\"", &format!("method = \"{method}\""));
+    assert!(
+        scene.contains("segment_length_m = 0.02")
+            && scene.contains(&format!("method = \"{method}\"")),
+        "the test scene's segment length and method are where this test expects them"
     );
     let mut s = setup(0, None);
     s.scene = Scene::from_toml("short-segments", &scene).expect("test scene");

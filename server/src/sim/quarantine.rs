@@ -21,9 +21,10 @@
 //!   which have none): a segment at twice the length its method allows. Real kite lines break
 //!   below 30 % stretch, and healthy flight in the built-in scenes stays below 1e-4 of the
 //!   margin (`tests/quarantine.rs`); the margin is this wide because XPBD with a kite in
-//!   40 m/s wind stretches its first segment by 50 % while launching (issue 14 item 2, a known
-//!   fault of that coupling, measured: `method = "xpbd"` in `thesis-single-table` at 40 m/s),
-//!   which is to be fixed, not reset every 0.16 s.
+//!   40 m/s wind stretched its first segment by 50 % while launching (issue 14 item 2: its
+//!   sweeps' stretch under a kite's pull, since taken out by the long-range attachments of
+//!   [`super::line::xpbd`]; measured with `method = "xpbd"` in `thesis-single-table` at 40 m/s,
+//!   now 1.1 % at most, in the launch's third step).
 //! - [`ResetCause::Reach`]: no kite's centre farther from the hand than the line up to its node,
 //!   stretched by the same bound, plus the bridle's arm (bridle point to centre of gravity): a
 //!   kite torn off its line's end, as the thesis kite at dt 0.05 s and 40 m/s was.

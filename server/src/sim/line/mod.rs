@@ -147,9 +147,13 @@ impl Default for XpbdParams {
         // One sweep per sub-step and many sub-steps (Macklin et al. 2019). Sag error (largest
         // strain) on the 20 m, 204-segment catenary at 60 Hz, asserted by
         // `xpbd_sag_error_over_sweeps_and_substeps` in tests/lines.rs: at 20 sweeps per step,
-        // 20 in one step +205 % (37 %), 20 sub-steps of 1 +34 % (1.7 %); 25 sub-steps of 4 sweeps
-        // +7.5 % (0.66 %: unconverged sweeps leave segments long), 100 of 1 +2.0 % (0.09 %),
-        // 150 of 1 +0.9 % (0.04 %) for 1.5 times the constraint visits of 25 x 4.
+        // 20 in one step +147 % (20 %), 20 sub-steps of 1 +26 % (1.8 %); 25 sub-steps of 4 sweeps
+        // +6.4 % (0.33 %: unconverged sweeps leave segments long), 100 of 1 +1.8 % (0.09 %),
+        // 150 of 1 +0.8 % (0.04 %) for 1.5 times the constraint visits of 25 x 4. Under a kite
+        // (`thesis-single-table`, 4 m of line, 1/100 s) 150 sub-steps leave the line 0.04, 0.11
+        // and 0.32 % long at 8, 20 and 40 m/s, 50 sub-steps 0.16, 0.49 and 1.6 % (the sweeps'
+        // stretch the long-range attachments take out is `T h^2 / m_node` per segment, see
+        // `xpbd::step`; what stays is the line's zigzag across itself between the attachments).
         Self {
             iterations: 1,
             substeps: 150,

@@ -2,6 +2,11 @@
 //! Constrained Dynamics"): each segment is a unilateral distance constraint (a rope pulls, never
 //! pushes), solved by Gauss-Seidel sweeps alternating hand-to-end and end-to-hand.
 //!
+//! An inextensible line (compliance 0) also bounds every node's distance from the hand by the
+//! line's length up to it: the long-range attachments of Kim, Chentanez and Müller 2012
+//! ("Long Range Attachments: A Method to Simulate Inextensible Clothing in Computer Games"),
+//! see [`step`], "Under a kite's pull".
+//!
 //! Attached bodies take part through their generalised inverse mass ([`BodyLink`]); the sum of
 //! the impulses the constraints apply to a body is its `positional_impulse`, and its tension is
 //! |impulse| / dt^2 (the constraint multiplier as a force).
@@ -43,11 +48,45 @@ fn node_inv_masses(line: &Line, links: &[BodyLink]) -> Vec<f32> {
 /// than the body later moved: the body was told half the pull the line carried, measured as a
 /// hand tension twice the kite end's, 76.2 against 38.8 N at 8 m/s, and 2.1 to 36 % stretch.)
 ///
+/// ## Under a kite's pull: the sweeps' stretch, and the attachments that take it out
+/// A sweep satisfies each segment when it visits it, and the next segment's correction then
+/// moves their shared node by `w lambda`, with `lambda = T h^2` per sub-step under a tension
+/// `T`: after the sweeps each segment is left about `T h^2 / (m_node n_sweeps)` long, as if the
+/// segments were springs of stiffness `n_sweeps m_node / h^2`. On a hanging line that is
+/// nothing (its tensions are its own weight), but a kite pulls with thousands of times a node's
+/// weight: the thesis kite on 4 m of 1.5 g/m line (`thesis-single-table`, 150 sub-steps of
+/// 1/100 s) stretched its line 1.0, 5.1 and 19.6 % at 8, 20 and 40 m/s (35, 175 and 680 N), in
+/// exact proportion to `T`, to `h^2` and to `1 / m_node` (measured at 75 and 300 sub-steps, 2,
+/// 4 and 8 sweeps and twice the line mass). The body's coupling was not at fault: the hand held
+/// the kite's pull within 0.1 % throughout. Nor is the remedy more of the same: at equal cost a
+/// sweep buys what a sub-step does only linearly, and under 1 % at 40 m/s takes some 700
+/// sub-steps. A direct solve of all the segments at once (Deul et al. 2018) left no stretch at
+/// 150 sub-steps, but its linearisation is ill-conditioned on a taut line with a heavy end
+/// (moving the light nodes across a nearly straight line costs less than moving the kite, and
+/// is first-order ineffective): it diverged at 100 sub-steps in 40 m/s wind and at 20 in 8 m/s.
+///
+/// So after its sweeps each sub-step holds every node of an inextensible line within the
+/// line's rest length up to it, `|x_i - x_hand| <= L_i` (long-range attachments): a bound no
+/// inextensible line can break (a chord is never longer than its arc), idle wherever the line
+/// is not stretched, and on a taut line exactly the constraint the sweeps converge to too
+/// slowly. (On the pinned catenary it acts where the sweeps leave the far end long: its sag
+/// errors fell a little, +0.9 to +0.8 % at 150 sub-steps, +205 to +147 % at 20 sweeps in one.)
+/// The hand is kinematic, so each attachment moves its node alone, by its excess along the
+/// direction to the hand: a kite's node is pulled back by what the line cannot give, whatever
+/// the mass ratio, and the attachment's impulse is part of the pull it reports (the hand's
+/// tension is the sum of the impulses the line puts on the hand, its first segment's and the
+/// attachments'). A compliant line (compliance > 0) stretches by its physics, `alpha T` per
+/// segment, and has no attachments.
+///
+/// A bound that shrinks at once (the reel takes in a length at the hand: every `L_i` is shorter
+/// by it) would be met within the first sub-step, at `dt / h` times the reel's speed; so a node
+/// found beyond its bound at the step's start is brought to it evenly over the sub-steps.
+///
 /// The sub-steps run in f64. A sub-step of 1/6000 s moves a node at rest by h^2 g = 2.7e-7 m,
 /// below half an f32 ulp at 10 m (4.8e-7 m): in f32 the move rounds away, the velocity read back
 /// from the positions is zero, and gravity is lost: on the 20 m catenary at 100 sub-steps of one
 /// sweep the line rose above its chord when the sub-steps ran in f32; in f64 it hangs with a sag
-/// error of +2.0 % (`xpbd_sag_error_over_sweeps_and_substeps` in tests/lines.rs).
+/// error of +1.8 % (`xpbd_sag_error_over_sweeps_and_substeps` in tests/lines.rs).
 pub fn step(line: &mut Line, dt: f32, env: &LineEnv, hand: Vec3, links: &mut [BodyLink]) {
     let n = line.positions.len();
     let forces = external_forces(line, env);
@@ -95,6 +134,20 @@ pub fn step(line: &mut Line, dt: f32, env: &LineEnv, hand: Vec3, links: &mut [Bo
             None => w[i] as f64,
         }
     };
+    // long-range attachments (see the doc above): each node's rest length from the hand, and
+    // how far beyond it the step found the node
+    let attach = line.params.xpbd.compliance_m_per_n == 0.0;
+    let reach: Vec<f64> = std::iter::once(0.0)
+        .chain(rest.iter().scan(0.0, |l, r| {
+            *l += r;
+            Some(*l)
+        }))
+        .collect();
+    let excess_start: Vec<f64> = x
+        .iter()
+        .zip(&reach)
+        .map(|(p, l)| ((*p - hand_start).length() - l).max(0.0))
+        .collect();
     let (mut t_hand, mut t_end) = (0.0f64, 0.0f64);
     for k in 1..=subs {
         prev.copy_from_slice(&x);
@@ -121,6 +174,8 @@ pub fn step(line: &mut Line, dt: f32, env: &LineEnv, hand: Vec3, links: &mut [Bo
             x[n - 1] = p;
         }
         lambda.iter_mut().for_each(|l| *l = 0.0);
+        // impulses the line puts on the hand and on its last node in this sub-step, kg m
+        let (mut hand_imp, mut end_imp) = (DVec3::ZERO, DVec3::ZERO);
         for it in 0..iters {
             let forward = it % 2 == 0;
             for s in 0..n - 1 {
@@ -151,6 +206,12 @@ pub fn step(line: &mut Line, dt: f32, env: &LineEnv, hand: Vec3, links: &mut [Bo
                 let p = dl * nrm; // impulse on b is +p, on a is -p
                 x[a] -= wa * p;
                 x[b] += wb * p;
+                if a == 0 {
+                    hand_imp -= p;
+                }
+                if b == n - 1 {
+                    end_imp += p;
+                }
                 if let Some(k) = link_of[a] {
                     body_impulse[k] -= p;
                     body_shift[k] -= wa * p;
@@ -158,6 +219,36 @@ pub fn step(line: &mut Line, dt: f32, env: &LineEnv, hand: Vec3, links: &mut [Bo
                 if let Some(k) = link_of[b] {
                     body_impulse[k] += p;
                     body_shift[k] += wb * p;
+                }
+            }
+        }
+        if attach {
+            let u = k as f64 / subs as f64;
+            for i in 1..n {
+                if fixed_end.is_some() && i == n - 1 {
+                    continue;
+                }
+                let d = x[i] - x[0];
+                let r = d.length();
+                let bound = reach[i] + excess_start[i] * (1.0 - u);
+                if r <= bound || r <= 1e-12 {
+                    continue;
+                }
+                let nrm = d / r;
+                let wi = inv_mass(i, nrm);
+                if wi.is_nan() || wi <= 0.0 {
+                    continue;
+                }
+                let dx = -(r - bound) * nrm;
+                let p = dx / wi; // impulse on node i, towards the hand
+                x[i] += dx;
+                hand_imp -= p;
+                if i == n - 1 {
+                    end_imp += p;
+                }
+                if let Some(k) = link_of[i] {
+                    body_impulse[k] += p;
+                    body_shift[k] += dx;
                 }
             }
         }
@@ -170,8 +261,8 @@ pub fn step(line: &mut Line, dt: f32, env: &LineEnv, hand: Vec3, links: &mut [Bo
             }
             v[i] = (x[i] - prev[i]) / h;
         }
-        t_hand += -lambda[0] / (h * h) / subs as f64;
-        t_end += -lambda[n - 2] / (h * h) / subs as f64;
+        t_hand += hand_imp.length() / (h * h) / subs as f64;
+        t_end += end_imp.length() / (h * h) / subs as f64;
     }
     for i in 0..n {
         line.positions[i] = x[i].as_vec3();
