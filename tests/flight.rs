@@ -700,7 +700,9 @@ fn a_kite_on_an_xpbd_line_keeps_it_unstretched_and_the_hand_holds_its_pull() {
                     r.resets
                 );
                 println!("{line}");
-                if !(r.stretch < 0.01) || !(balance.abs() < 0.02) || r.resets > 0 {
+                // NaN must fail too: the bounds are met only by finite figures within them
+                let within = r.stretch < 0.01 && balance.abs() < 0.02;
+                if !within || r.resets > 0 {
                     failures.push(line);
                 }
             }
