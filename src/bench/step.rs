@@ -67,12 +67,13 @@ pub fn run(a: StepArgs) -> anyhow::Result<()> {
         "--warmup must be zero or positive"
     );
     let mut scene = crate::scene_arg::load(&a.scene)?;
-    if a.sph_all {
-        scene.sph.active_downstream_m = f32::INFINITY;
-    }
     if let Some(f) = &a.formulation {
         scene.sph.formulation = super::aero_exp::parse_formulation(f)?;
         scene.validate(&a.scene.display().to_string())?;
+    }
+    // after the validation: a scene file may not ask for an unbounded active region
+    if a.sph_all {
+        scene.sph.active_downstream_m = f32::INFINITY;
     }
     let mut world = World::from_scene(&scene);
     if let Some(isa) = &a.isa {
