@@ -392,7 +392,8 @@ pub struct Prepare {
     /// The room's snapshot number (the groups' floor slots count it).
     pub snapshot: u64,
     pub kites: Vec<QuantKite>,
-    pub ranges: QuantRanges,
+    /// The kites' positions (`interest::kite_positions`, as the planning used them).
+    pub positions: Vec<Vec3>,
     /// The groups this snapshot uses, sorted by id.
     pub used: Vec<(GroupId, GroupKey)>,
 }
@@ -423,12 +424,15 @@ impl EncodeJob {
     /// message around it once, and fills the frames in.
     pub fn run(mut self) -> EncodeReport {
         let mut report = EncodeReport::default();
-        let prepare = self.prepare.take();
-        let mut states = prepare.as_ref().map(|p| {
-            let mut states = p.states.lock().expect("group states");
-            let kites = TickKites::new(p.kites.clone(), &p.ranges);
-            states.update(self.tick, p.snapshot, &kites, &p.used);
-            states
+        let prepared = self.prepare.take().map(|p| {
+            let kites = TickKites::with_positions(p.kites, p.positions);
+            (p.states, kites, p.snapshot, p.used)
+        });
+        // the groups' states, locked while the payloads read them
+        let states = prepared.as_ref().map(|(states, kites, snapshot, used)| {
+            let mut st = states.lock().expect("group states");
+            st.update(self.tick, *snapshot, kites, used);
+            st
         });
         // Keyframes of a group state, shared by the payloads whose baselines are gone.
         let mut keyframes: HashMap<GroupId, Arc<Vec<u8>>> = HashMap::new();
@@ -479,7 +483,6 @@ impl EncodeJob {
                 slot.fill(Some(msg));
             }
         }
-        drop(states.take());
         report
     }
 }
@@ -635,7 +638,7 @@ pub fn fan_out<S: Subscriber>(
             states: interest.states(),
             snapshot,
             kites: q.kites,
-            ranges: ranges.clone(),
+            positions: places.positions,
             used,
         },
     );

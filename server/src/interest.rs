@@ -96,6 +96,11 @@ pub struct TickKites {
 impl TickKites {
     pub fn new(kites: Vec<QuantKite>, ranges: &QuantRanges) -> Self {
         let positions = kite_positions(&kites, ranges);
+        Self::with_positions(kites, positions)
+    }
+
+    /// From the kites and their positions as [`kite_positions`] gives them.
+    pub fn with_positions(kites: Vec<QuantKite>, positions: Vec<Vec3>) -> Self {
         let coarse = kites.iter().map(|k| Arc::new(k.coarse())).collect();
         TickKites {
             full: kites.into_iter().map(Arc::new).collect(),
@@ -155,6 +160,11 @@ struct Scratch {
     candidates: Vec<usize>,
 }
 
+/// The centre of a viewpoint cell.
+fn cell_centre(cell: [i32; 3], cell_m: f32) -> Vec3 {
+    (glam::IVec3::from(cell).as_vec3() + 0.5) * cell_m
+}
+
 /// Snapshots a group is kept unused before it is forgotten (by the directory and the states
 /// alike, on the same rule, so that both forget it on the same snapshot).
 fn keep_after(cfg: &InterestConfig, tick: Tick) -> Tick {
@@ -188,7 +198,7 @@ impl Interest {
     /// until its viewpoint is a quarter cell outside, so a camera on a boundary does not
     /// switch groups back and forth).
     pub fn near_cell(&self, p: Vec3, cell: [i32; 3]) -> bool {
-        let centre = (glam::IVec3::from(cell).as_vec3() + 0.5) * self.cfg.cell_m;
+        let centre = cell_centre(cell, self.cfg.cell_m);
         ((p - centre).abs() / self.cfg.cell_m).max_element() < 0.75
     }
 
@@ -246,9 +256,7 @@ impl GroupStates {
                 key,
                 centre: match key {
                     GroupKey::Everything => Vec3::ZERO,
-                    GroupKey::View { cell, .. } => {
-                        (glam::IVec3::from(cell).as_vec3() + 0.5) * cell_m
-                    }
+                    GroupKey::View { cell, .. } => cell_centre(cell, cell_m),
                 },
                 acc: Vec::new(),
                 history: VecDeque::new(),

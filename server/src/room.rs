@@ -209,8 +209,6 @@ pub struct RoomCore<L> {
     /// the world steps on one tick of every `ticks_per_step`, placed between the snapshot ticks
     /// where it can be (see [`RoomCore::tick`]).
     ticks_per_step: u32,
-    /// Whether the last tick stepped the world.
-    stepped: bool,
     tick: Tick,
     /// Snapshots made so far: the next one's number (the interest groups' floor slots).
     snapshots: u64,
@@ -255,7 +253,6 @@ impl<L: ClientLink> RoomCore<L> {
             world,
             substeps,
             ticks_per_step,
-            stepped: false,
             tick: 0,
             snapshots: 0,
             // The first tick sends a snapshot, then one every tick_hz / snapshot_hz ticks.
@@ -710,8 +707,7 @@ impl<L: ClientLink> RoomCore<L> {
         // snapshots, from the first tick on, fall on the others where the rates allow (at
         // 30 steps and 30 snapshots a second of 60 ticks they alternate), so that a tick does
         // the physics or a snapshot's planning, not both.
-        self.stepped = (self.tick + 1).is_multiple_of(self.ticks_per_step as u64);
-        if self.stepped {
+        if (self.tick + 1).is_multiple_of(self.ticks_per_step as u64) {
             self.step_world();
         }
         self.tick += 1;
@@ -740,7 +736,7 @@ impl<L: ClientLink> RoomCore<L> {
     /// Whether the last [`RoomCore::tick`] stepped the world (a scene whose step is several
     /// ticks long steps on one tick of them).
     pub fn last_tick_stepped(&self) -> bool {
-        self.stepped
+        self.tick > 0 && self.tick.is_multiple_of(self.ticks_per_step as u64)
     }
 
     /// One world step (in `substeps`) under the pilots' inputs, a pending tug in the first.
