@@ -114,6 +114,7 @@ impl Server {
             },
         };
         let app = router(state, &web_dir).into_make_service_with_connect_info::<Peer>();
+        let trim = tokio::spawn(crate::metrics::trim_memory_every(MEMORY_TRIM_PERIOD));
         let served = axum::serve(listener, app)
             .with_graceful_shutdown(async move {
                 shutdown.await;
@@ -124,10 +125,15 @@ impl Server {
         let _ = tokio::time::timeout(grace + Duration::from_secs(1), alive_rx.recv()).await;
         let rooms_to_stop = rooms.clone();
         let _ = tokio::task::spawn_blocking(move || rooms_to_stop.stop_all()).await;
+        trim.abort();
         served?;
         Ok(())
     }
 }
+
+/// How often a server hands the allocator's free pages back to the system
+/// ([`crate::metrics::trim_memory_every`]).
+const MEMORY_TRIM_PERIOD: Duration = Duration::from_secs(30);
 
 fn router(state: AppState, web_dir: &std::path::Path) -> Router {
     Router::new()

@@ -283,6 +283,47 @@ pub fn render(registry: &Registry) -> String {
     out
 }
 
+/// Hands the allocator's free pages back to the system every `period`, for as long as the
+/// task runs.
+///
+/// Why: with churn (connections opening and closing on every worker thread) glibc's malloc
+/// keeps the pages of freed memory in its per-thread arenas, so the resident size follows the
+/// high-water mark of what each arena ever held, not what the server holds now: a soak of 300
+/// churning clients on `festival-200` climbed +3.1 % from minute 1 to minute 7 without this,
+/// +1.5 % with it (`kitefest bots --soak 7`). `malloc_trim(0)` gives every arena's free pages
+/// back (`madvise`), so the resident size tracks the memory in use. It walks each arena's free
+/// lists under that arena's lock, about a millisecond in all for a server of 300 clients, on the
+/// blocking pool. Other allocators than glibc's: a no-op.
+pub async fn trim_memory_every(period: std::time::Duration) {
+    let mut every = tokio::time::interval(period);
+    every.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    every.tick().await;
+    loop {
+        every.tick().await;
+        let _ = tokio::task::spawn_blocking(trim_memory).await;
+    }
+}
+
+/// [`trim_memory_every`]'s one pass.
+pub fn trim_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        let (before, t0) = (resident_bytes(), std::time::Instant::now());
+        // SAFETY: malloc_trim only reorganises the allocator's own free lists; it takes the
+        // arenas' locks like any malloc call.
+        unsafe {
+            libc::malloc_trim(0);
+        }
+        tracing::debug!(
+            took_us = t0.elapsed().as_micros() as u64,
+            released_kb = before
+                .zip(resident_bytes())
+                .map(|(b, a)| b.saturating_sub(a) / 1024),
+            "memory trimmed"
+        );
+    }
+}
+
 /// The process's resident set size, bytes (Linux: `/proc/self/statm`).
 fn resident_bytes() -> Option<u64> {
     let statm = std::fs::read_to_string("/proc/self/statm").ok()?;
