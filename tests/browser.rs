@@ -12,6 +12,9 @@
 //! - `/?room=thesis-single` joins that room, once; picking another room in the picker does not
 //!   join it, the join button then does, once, and the URL follows; the picker lists each
 //!   room's description and whether it has SPH wind,
+//! - in that SPH room the snapshots carry one speed per wind particle (`wind_speeds`), spread
+//!   by the sail; the particles are drawn in several colours of the speed ramp and the legend
+//!   names the ambient 8 m/s,
 //! - at 390x844 with the room picker and the help open, no two panels overlap, the page allows
 //!   the browser's zoom and the status is an `aria-live` region.
 //!
@@ -296,6 +299,30 @@ fn page_draws_the_kite_in_its_colour_frames_the_festival_reels_by_buttons_and_fi
     assert!(
         r["description"].as_str().unwrap().contains(description),
         "the picker does not show the room's description: {r:#}"
+    );
+    // The SPH room's particles carry speeds (the snapshot's `wind_speeds`), one per particle,
+    // spread by the sail; the page colours them by speed and shows what each colour means.
+    let w = &report["windSpeeds"];
+    assert_eq!(w["speeds"], w["particles"], "one speed per particle: {w:#}");
+    assert_eq!(w["drawn"], w["particles"], "{w:#}");
+    let (lo, hi) = (w["minMs"].as_f64().unwrap(), w["maxMs"].as_f64().unwrap());
+    assert!(
+        hi - lo >= 0.5 && w["distinctSpeeds"].as_u64().unwrap() >= 3,
+        "{w:#}"
+    );
+    assert_eq!(w["speedsShown"], true, "{w:#}");
+    assert!(
+        w["distinctColours"].as_u64().unwrap() >= 3,
+        "particles of different speeds must get different colours: {w:#}"
+    );
+    assert_eq!(
+        w["legendHidden"], false,
+        "no legend with the particles: {w:#}"
+    );
+    let legend = w["legendText"].as_str().unwrap();
+    assert!(
+        legend.contains("m/s") && legend.contains("8.0"),
+        "the legend names the ambient 8 m/s: {legend}"
     );
     let picked = &report["afterPick"];
     assert_eq!(

@@ -62,6 +62,31 @@ fn python_client_joins_decodes_keyframes_and_deltas_and_reels_in() {
     );
 }
 
+/// In an SPH room every snapshot carries `wind_speeds` (docs/protocol.md 6.6) beside the
+/// payload: the Python client decodes the payloads as before (a client that ignores the key
+/// is unaffected) and finds one speed per particle, spread by the sail.
+#[test]
+fn python_client_decodes_an_sph_room_whose_snapshots_carry_wind_speeds() {
+    let server = spawned_server::start();
+    let url = server.ws_url.clone();
+    let v = last_json_line(&python(&[
+        &url,
+        "--room",
+        "thesis-single",
+        "--seconds",
+        "3",
+    ]));
+    assert_eq!(v["ok"], true, "{v}");
+    let snapshots = v["keyframes"].as_u64().unwrap() + v["deltas"].as_u64().unwrap();
+    assert!(snapshots >= 10, "{v}");
+    assert_eq!(
+        v["snapshots_with_wind_speeds"].as_u64(),
+        Some(snapshots),
+        "{v}"
+    );
+    assert!(v["wind_speed_spread_m_s"].as_f64().unwrap() >= 0.5, "{v}");
+}
+
 /// The Python client drops its TCP connection and resumes with its token, as the document
 /// says: the same kite, player and name; the watcher sees `reconnecting` then `flying`.
 #[test]

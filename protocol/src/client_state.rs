@@ -89,7 +89,12 @@ impl SnapshotDecoder {
                     .as_ref(),
             )
         };
-        let q = Arc::new(delta::decode(&snap.payload, baseline).map_err(SnapshotError::Payload)?);
+        let mut q = delta::decode(&snap.payload, baseline).map_err(SnapshotError::Payload)?;
+        // The speeds travel beside the payload; a count that is not the particles' is ignored.
+        if snap.wind_speeds.len() == q.wind_particles.len() {
+            q.wind_speeds.clone_from(&snap.wind_speeds);
+        }
+        let q = Arc::new(q);
         if self.baselines.len() == BASELINES_KEPT {
             self.baselines.pop_front();
         }
@@ -205,7 +210,30 @@ mod tests {
             keyframe: baseline.is_none(),
             ack_input: 0,
             payload,
+            wind_speeds: q.wind_speeds,
         }
+    }
+
+    #[test]
+    fn wind_speeds_beside_the_payload_decode_within_half_a_step_and_a_wrong_count_is_dropped() {
+        let mut w = world(1.0, &[1]);
+        w.wind_particles = (0..40).map(|i| [i as f32, 5.0, 0.0]).collect();
+        // 0 .. 39 m/s: the top ones beyond the byte's range are clamped to 31.875 m/s.
+        w.wind_speeds_m_s = (0..40).map(|i| i as f32 * 0.977).collect();
+        let mut d = SnapshotDecoder::new(welcome());
+        let got = d.apply(&snapshot(3, &w, None)).unwrap().clone();
+        assert_eq!(got.wind_speeds_m_s.len(), 40);
+        let top = 255.0 * crate::quant::WIND_SPEED_STEP_M_S;
+        for (a, b) in got.wind_speeds_m_s.iter().zip(&w.wind_speeds_m_s) {
+            let want = b.min(top);
+            assert!(
+                (a - want).abs() <= crate::quant::WIND_SPEED_STEP_M_S / 2.0,
+                "{a} for {b}"
+            );
+        }
+        let mut short = snapshot(5, &w, None);
+        short.wind_speeds.pop();
+        assert!(d.apply(&short).unwrap().wind_speeds_m_s.is_empty());
     }
 
     #[test]

@@ -359,6 +359,8 @@ pub fn decode(payload: &[u8], baseline: Option<&QuantState>) -> Result<QuantStat
     Ok(QuantState {
         kites,
         wind_particles,
+        // carried beside the payload (`msg::Snapshot::wind_speeds`), not in it
+        wind_speeds: Vec::new(),
         sensor_forces,
     })
 }

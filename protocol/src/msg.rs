@@ -178,6 +178,12 @@ pub struct Snapshot {
     /// [`crate::delta`] bytes of a [`crate::quant::QuantState`].
     #[serde(with = "serde_bytes")]
     pub payload: Vec<u8>,
+    /// One byte per wind particle of the payload, in its order: the particle's speed in
+    /// [`crate::quant::WIND_SPEED_STEP_M_S`] units (SPH rooms; absent when empty). A key of
+    /// the message, not of the payload, so that clients that predate it still decode
+    /// (unknown keys are ignored, `docs/protocol.md` section 1).
+    #[serde(default, skip_serializing_if = "Vec::is_empty", with = "serde_bytes")]
+    pub wind_speeds: Vec<u8>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -28,6 +28,8 @@ pub struct WorldState {
     pub kites: Vec<KiteState>,
     /// Optional sample of wind particles (SPH rooms only).
     pub wind_particles: Vec<[f32; 3]>,
+    /// Speed of each of `wind_particles`, m/s, in the same order (empty: none sent).
+    pub wind_speeds_m_s: Vec<f32>,
     /// Optional sensor force samples: (sensor position, force direction scaled to 0..1).
     pub sensor_forces: Vec<([f32; 3], [f32; 3])>,
 }
@@ -116,6 +118,22 @@ pub mod word {
     pub const LINE_INNER: usize = 15;
 }
 
+/// Step of a wind particle's quantized speed, m/s: a byte covers 0 ..= 31.875 m/s (four times
+/// the thesis' 8 m/s wind), faster is clamped; the error is at most half a step, 0.0625 m/s.
+pub const WIND_SPEED_STEP_M_S: f32 = 0.125;
+
+/// Speed in m/s to its byte ([`WIND_SPEED_STEP_M_S`] units, rounded, clamped; NaN gives 0).
+pub fn quantize_wind_speed(speed_m_s: f32) -> u8 {
+    (speed_m_s as f64 / WIND_SPEED_STEP_M_S as f64)
+        .round()
+        .clamp(0.0, 255.0) as u8
+}
+
+/// A speed byte back to m/s.
+pub fn dequantize_wind_speed(q: u8) -> f32 {
+    q as f32 * WIND_SPEED_STEP_M_S
+}
+
 /// Words are kept within +-2^29 so that differences of words fit in 31 bits in every language.
 pub const WORD_LIMIT: i64 = 1 << 29;
 
@@ -161,6 +179,11 @@ pub struct QuantState {
     pub kites: Vec<QuantKite>,
     /// Positions in `particle_step_m` units from `position_min`.
     pub wind_particles: Vec<[i32; 3]>,
+    /// The speed of each wind particle in [`WIND_SPEED_STEP_M_S`] units (0..=255, clamped),
+    /// in the order of `wind_particles`; empty when the server sends none. Not part of the
+    /// delta payload: the snapshot message carries it ([`crate::msg::Snapshot::wind_speeds`]).
+    #[serde(default, with = "serde_bytes")]
+    pub wind_speeds: Vec<u8>,
     /// (sensor position like a particle, direction times `force_scale`).
     pub sensor_forces: Vec<([i32; 3], [i32; 3])>,
 }
@@ -232,6 +255,11 @@ impl QuantState {
             .iter()
             .map(|p| q_position(f64s(*p), ranges, pstep).0)
             .collect();
+        let wind_speeds = state
+            .wind_speeds_m_s
+            .iter()
+            .map(|&v| quantize_wind_speed(v))
+            .collect();
         let fscale = ranges.force_scale as f64;
         let flimit = fscale.round() as i64;
         let sensor_forces = state
@@ -245,6 +273,7 @@ impl QuantState {
         QuantState {
             kites,
             wind_particles,
+            wind_speeds,
             sensor_forces,
         }
     }
@@ -267,6 +296,11 @@ impl QuantState {
                 .wind_particles
                 .iter()
                 .map(|w| f32s(dq_position(*w, ranges, pstep)))
+                .collect(),
+            wind_speeds_m_s: self
+                .wind_speeds
+                .iter()
+                .map(|&q| dequantize_wind_speed(q))
                 .collect(),
             sensor_forces: self
                 .sensor_forces

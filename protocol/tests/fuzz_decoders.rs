@@ -35,6 +35,7 @@ fn corpus() -> (Vec<Vec<u8>>, QuantState) {
         keyframe: false,
         ack_input: 1,
         payload: payloads[1].clone(),
+        wind_speeds: vec![],
     })));
     msgs.push(encode_server(&ServerMsg::Events {
         tick: 1,

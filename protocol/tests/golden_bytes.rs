@@ -62,6 +62,7 @@ pub fn example_world(tick: u32) -> WorldState {
             tails: vec![tail],
         }],
         wind_particles: vec![],
+        wind_speeds_m_s: vec![],
         sensor_forces: vec![],
     }
 }
@@ -187,6 +188,7 @@ fn snapshot_keyframe_and_delta() {
             keyframe: true,
             ack_input: 0,
             payload: key,
+            wind_speeds: vec![],
         }),
         "86a474797065a8736e617073686f74a47469636b02a8626173656c696e6502a86b65796672616d65c3a961636b5f696e70757400a77061796c6f6164c44a0100010100013380fc07805080e4070600f41200889805f60180c007801680e8070000002021013437033e41033e3f033233031e1d01004b002600002600002800002600002600000000",
     );
@@ -197,7 +199,34 @@ fn snapshot_keyframe_and_delta() {
             keyframe: false,
             ack_input: 7,
             payload: d,
+            wind_speeds: vec![],
         }),
         "86a474797065a8736e617073686f74a47469636b04a8626173656c696e6502a86b65796672616d65c2a961636b5f696e70757407a77061796c6f6164c40f010101010101000000000000400000",
+    );
+}
+
+/// The example of docs/protocol.md section 6.6: two wind particles and their speeds, which
+/// travel as the snapshot's `wind_speeds` key beside the payload (payload bytes unchanged).
+#[test]
+fn snapshot_with_wind_speeds() {
+    let r = QuantRanges::default();
+    let w = WorldState {
+        wind_particles: vec![[0.0, 2.0, 0.0], [0.5, 2.0, 0.0]],
+        wind_speeds_m_s: vec![8.0, 9.53],
+        ..WorldState::default()
+    };
+    let q = QuantState::quantize(&w, &r);
+    assert_eq!(q.wind_speeds, [64, 76]);
+    let payload = delta::encode(&q, None);
+    check_server(
+        ServerMsg::Snapshot(Snapshot {
+            tick: 1,
+            baseline: 1,
+            keyframe: true,
+            ack_input: 0,
+            payload,
+            wind_speeds: q.wind_speeds.clone(),
+        }),
+        "87a474797065a8736e617073686f74a47469636b01a8626173656c696e6501a86b65796672616d65c3a961636b5f696e70757400a77061796c6f6164c4100100000280fa01800680fa0120000000ab77696e645f737065656473c402404c",
     );
 }

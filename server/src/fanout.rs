@@ -285,6 +285,8 @@ pub type Baseline = Option<(GroupId, Tick)>;
 #[derive(Clone, Default)]
 pub struct TickExtras {
     pub wind_particles: Arc<[[i32; 3]]>,
+    /// Their speeds (`QuantState::wind_speeds`), sent beside the payload in every message.
+    pub wind_speeds: Arc<[u8]>,
     pub sensor_forces: Arc<[([i32; 3], [i32; 3])]>,
 }
 
@@ -477,7 +479,11 @@ impl EncodeJob {
             };
             let baseline_tick = baseline.as_ref().map(|(t, _)| *t);
             for (ack_input, slot) in p.frames {
-                let msg = snapshot_message(self.tick, baseline_tick, ack_input, &payload);
+                let msg = snapshot_message(
+                    (self.tick, baseline_tick, ack_input),
+                    &payload,
+                    &self.extras.wind_speeds,
+                );
                 report.frames += 1;
                 report.bytes += msg.len();
                 slot.fill(Some(msg));
@@ -523,12 +529,11 @@ pub fn encode_payload(
 }
 
 /// The snapshot message of `tick` around `payload`, coded against `baseline_tick` (none: a
-/// keyframe), echoing input `ack_input`.
+/// keyframe), echoing input `ack_input`, with the payload's wind particle speeds.
 pub fn snapshot_message(
-    tick: Tick,
-    baseline_tick: Option<Tick>,
-    ack_input: u32,
+    (tick, baseline_tick, ack_input): (Tick, Option<Tick>, u32),
     payload: &[u8],
+    wind_speeds: &[u8],
 ) -> Bytes {
     Bytes::from(encode_server(&ServerMsg::Snapshot(Snapshot {
         tick,
@@ -536,6 +541,7 @@ pub fn snapshot_message(
         keyframe: baseline_tick.is_none(),
         ack_input,
         payload: payload.to_vec(),
+        wind_speeds: wind_speeds.to_vec(),
     })))
 }
 
@@ -596,7 +602,8 @@ pub fn fan_out<S: Subscriber>(
         snapshot,
         state: q,
     } = now;
-    let (wind_particles, sensor_forces) = (q.wind_particles, q.sensor_forces);
+    let (wind_particles, wind_speeds, sensor_forces) =
+        (q.wind_particles, q.wind_speeds, q.sensor_forces);
     let places = KitePlaces {
         positions: kite_positions(&q.kites, ranges),
         ids: q.kites.iter().map(|k| k.id).collect(),
@@ -632,6 +639,7 @@ pub fn fan_out<S: Subscriber>(
         tick,
         TickExtras {
             wind_particles: wind_particles.into(),
+            wind_speeds: wind_speeds.into(),
             sensor_forces: sensor_forces.into(),
         },
         Prepare {

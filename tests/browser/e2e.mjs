@@ -164,6 +164,43 @@ async function mainScenario() {
     description: document.getElementById('room-desc').textContent,
     roomList: window.kitefest.welcome.room.room_list || [],
   }));
+  // SPH wind: the particles come with speeds (the snapshot's wind_speeds), which spread once the
+  // sail disturbs the air; the page colours them by speed and shows the legend.
+  // The state drawn is the snapshot the particles were last coloured for (the view runs about
+  // 100 ms behind the newest).
+  const drawn = () => {
+    const k = window.kitefest;
+    return k.buffer.states.find((s) => s.windParticles === k.renderer.particles.coloredFor);
+  };
+  await p2.waitForFunction((f) => {
+    const s = eval(f)();
+    const v = s && s.windSpeeds;
+    return v && v.length > 10 && Math.max(...v) - Math.min(...v) >= 0.5;
+  }, `(${drawn})`, { timeout: 60000, polling: 50 });
+  result.windSpeeds = await p2.evaluate((f) => {
+    const k = window.kitefest;
+    const p = k.renderer.particles;
+    const s = eval(f)();
+    const n = p.geometry.drawRange.count;
+    const colours = new Set();
+    for (let i = 0; i < n * 3; i += 3) colours.add([p.col[i], p.col[i + 1], p.col[i + 2]].map((c) => c.toFixed(3)).join());
+    const v = [...s.windSpeeds];
+    return {
+      particles: s.windParticles.length,
+      speeds: v.length,
+      minMs: Math.min(...v),
+      maxMs: Math.max(...v),
+      distinctSpeeds: new Set(v).size,
+      drawn: n,
+      distinctColours: colours.size,
+      speedsShown: p.speedsShown,
+      legendHidden: document.getElementById('legend').hidden,
+      legendText: document.getElementById('legend').textContent.replace(/\s+/g, ' ').trim(),
+      legendMs: p.legend,
+    };
+  }, `(${drawn})`);
+  result.sphShot = join(outDir, 'browser-sph.png');
+  await p2.screenshot({ path: result.sphShot });
   // Picking another room describes it and does not join; the join button joins it, once.
   await p2.click('#rooms-button');
   await p2.selectOption('#room', 'festival');

@@ -373,6 +373,12 @@ def run(url, room, seconds):
         for old in [k for k in states if k < msg["tick"] - 128]:
             del states[old]
         found["keyframes" if msg["keyframe"] else "deltas"] += 1
+        # Section 6.6: one speed byte per particle beside the payload (SPH rooms).
+        speeds = msg.get("wind_speeds")
+        if speeds is not None:
+            check(len(speeds) == len(state["particles"]), "one wind speed per particle")
+            found["speed_spread_m_s"] = max(found.get("speed_spread_m_s", 0.0), (max(speeds) - min(speeds)) * 0.125)
+            found["with_speeds"] = found.get("with_speeds", 0) + 1
         found["snapshot_bytes"].append((msg["keyframe"], len(msg["payload"])))
         send({"type": "ack", "tick": msg["tick"]})
         for kid, (tails, words) in state["kites"].items():
@@ -425,6 +431,8 @@ def run(url, room, seconds):
                 "keyframe_bytes": key_sizes[0],
                 "delta_bytes_median": delta_sizes[len(delta_sizes) // 2],
                 "seconds": seconds,
+                "snapshots_with_wind_speeds": found.get("with_speeds", 0),
+                "wind_speed_spread_m_s": found.get("speed_spread_m_s", 0.0),
             }
         )
     )

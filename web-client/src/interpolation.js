@@ -77,6 +77,7 @@ export function interpolateStates(a, b, t) {
     kites,
     // Wind particles are a fresh sample each snapshot, not the same particles: no pairing.
     windParticles: t < 0.5 ? a.windParticles : b.windParticles,
+    windSpeeds: t < 0.5 ? a.windSpeeds : b.windSpeeds,
     sensorForces: t < 0.5 ? a.sensorForces : b.sensorForces,
   };
 }

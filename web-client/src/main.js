@@ -8,7 +8,7 @@ import { Connection, PROTOCOL_VERSIONS } from './connection.js';
 import { Controls } from './controls.js';
 import { Hud } from './hud.js';
 import { SnapshotBuffer } from './interpolation.js';
-import { Renderer } from './render.js';
+import { Renderer, SPEED_RAMP } from './render.js';
 import { SnapshotDecoder } from './snapshot_codec.js';
 
 /** Inputs per second while the pilot is doing something; idle, one every IDLE_INPUT_S. */
@@ -313,15 +313,12 @@ function frame() {
   const wind = app.welcome ? app.welcome.room.wind_m_s : [1, 0, 0];
   const wl = Math.hypot(wind[0], wind[2]) || 1;
   app.camera.update(dtS, focus, state, [wind[0] / wl, 0, wind[2] / wl]);
-  const n = app.buffer.states.length;
   app.renderer.draw(app.camera, state, app.kiteInfo, app.ownKiteId, {
     nowS,
     status: app.pilotStatus,
     windSpeed: Math.hypot(...wind),
-    prev: n >= 2 ? app.buffer.states[n - 2] : null,
-    newest: n >= 1 ? app.buffer.states[n - 1] : null,
-    tickHz: app.buffer.tickHz,
   });
+  showLegend(app.renderer.particles.legend);
   sendInput(nowS, own);
   sendView(nowS);
   adaptResolution();
@@ -350,6 +347,26 @@ function adaptResolution() {
   const i = SCALES.indexOf(app.renderer.scale);
   if (fps < 30 && i + 1 < SCALES.length) app.renderer.setScale(SCALES[i + 1]);
   else if (fps > 55 && i > 0) app.renderer.setScale(SCALES[i - 1]);
+}
+
+/** The particle colour legend: shown while particles are coloured by speed (SPH rooms). */
+let legendShown = '';
+function showLegend(ms) {
+  const key = ms ? ms.map((v) => v.toFixed(1)).join(' ') : '';
+  if (key === legendShown) return;
+  legendShown = key;
+  $('legend').hidden = !ms;
+  if (!ms) return;
+  const pct = (f) => `${(f * 100).toFixed(1)}%`;
+  $('legend-bar').style.background = `linear-gradient(to right, ${SPEED_RAMP.stops
+    .map(([c, f]) => `#${c.getHexString()} ${pct(f)}`).join(', ')})`;
+  const ticks = [['legend-slow', ms[0], 0], ['legend-mid', ms[1], SPEED_RAMP.ambientAt], ['legend-fast', ms[2], 1]];
+  for (const [id, v, f] of ticks) {
+    const el = $(id);
+    el.textContent = `${f === 0 ? '≤ ' : f === 1 ? '≥ ' : ''}${v.toFixed(1)}`;
+    el.style.left = pct(f);
+    el.style.transform = `translateX(${-100 * f}%)`;
+  }
 }
 
 let keepOutAt = -1;

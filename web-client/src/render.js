@@ -160,8 +160,8 @@ export class Renderer {
    * @param state    interpolated world state, or null
    * @param kiteInfo Map id -> KiteInfo (faces, colour, name) from the welcome and events
    * @param ownKiteId the kite this client flies, or null
-   * @param extra    { nowS, status: Map id -> pilot status, windSpeed, prev: the snapshot
-   *                 before the newest (for the particles' speed), newest }
+   * @param extra    { nowS, status: Map id -> pilot status, windSpeed: the ambient wind's
+   *                 speed, m/s (the particles' colour ramp is relative to it) }
    */
   draw(rig, state, kiteInfo, ownKiteId, extra) {
     const cam = this.camera;
@@ -593,10 +593,10 @@ const Y_AXIS = new THREE.Vector3(0, 1, 0);
 
 /**
  * Wind particles as points coloured by speed: blue slow, white at the ambient wind, red fast.
- * The server samples the same particles (a fixed stride of its array) every snapshot while
- * their count stays, so a particle's speed is its displacement between the two newest
- * snapshots over their time apart; where the counts differ, or the particles were reordered
- * (most would move far faster than the wind), the colour is the ambient one.
+ * The speeds are the server's (the snapshot's `wind_speeds`, one per particle): it samples a
+ * stride of its particle array, which its neighbour search reorders every step, so the client
+ * could not pair particles between snapshots to difference their positions. Without speeds (a
+ * server that predates them) every particle has the ambient colour and no legend is shown.
  */
 class Particles {
   constructor() {
@@ -605,8 +605,12 @@ class Particles {
     this.points = new THREE.Points(this.geometry, new THREE.PointsMaterial({ size: 0.07, vertexColors: true }));
     this.points.frustumCulled = false;
     this.c = new THREE.Color();
-    /** The newest snapshot the colours were computed for. */
+    /** The particle array the colours were computed for (a new one each snapshot). */
     this.coloredFor = null;
+    /** Whether the last colours are speeds (false: the ambient colour, no speeds sent). */
+    this.speedsShown = false;
+    /** The ramp in m/s for the legend: [slow (blue), ambient (white), fast (red)], or null. */
+    this.legend = null;
   }
 
   reserve(n) {
@@ -621,12 +625,18 @@ class Particles {
     this.coloredFor = null;
   }
 
-  update(state, { windSpeed, prev, newest, tickHz }) {
+  update(state, { windSpeed }) {
     const ps = (state && state.windParticles) || [];
     const n = ps.length;
     this.points.visible = n > 0;
-    if (!n) return;
+    if (!n) {
+      this.legend = null;
+      return;
+    }
     this.reserve(n);
+    if (ps === this.coloredFor) return;
+    // A new sample (positions and speeds change together, once per snapshot).
+    this.coloredFor = ps;
     for (let i = 0, o = 0; i < n; i++, o += 3) {
       const p = ps[i];
       this.pos[o] = p[0]; this.pos[o + 1] = p[1]; this.pos[o + 2] = p[2];
@@ -635,43 +645,34 @@ class Particles {
     this.posAttr.clearUpdateRanges();
     this.posAttr.addUpdateRange(0, n * 3);
     this.posAttr.needsUpdate = true;
-    if (newest && newest !== this.coloredFor) {
-      this.coloredFor = newest;
-      const a = prev && prev.windParticles;
-      const b = newest.windParticles || [];
-      const dt = prev ? (newest.tick - prev.tick) / (tickHz || 60) : 0;
-      const paired = a && a.length === b.length && dt > 0;
-      const ref = Math.max(windSpeed || 1, 0.5);
-      // The server may reorder its particles (as its neighbour search sorts them): then index
-      // i is another particle in the next snapshot and "speeds" are jumps across the domain.
-      // Most particles far faster than the wind means that; then all show the ambient colour.
-      let jumps = 0;
-      const speeds = this.speeds && this.speeds.length >= n ? this.speeds : (this.speeds = new Float32Array(this.capacity));
-      for (let i = 0; i < n; i++) {
-        let u = 1;
-        if (paired && i < b.length) {
-          u = Math.hypot(b[i][0] - a[i][0], b[i][1] - a[i][1], b[i][2] - a[i][2]) / dt / ref;
-          if (u > 3) jumps++;
-        }
-        speeds[i] = u;
-      }
-      const believable = jumps < n / 4;
-      for (let i = 0, o = 0; i < n; i++, o += 3) {
-        speedColor(believable ? speeds[i] : 1, this.c);
-        this.col[o] = this.c.r; this.col[o + 1] = this.c.g; this.col[o + 2] = this.c.b;
-      }
-      /** Whether the last colours are speeds (false: ambient, particles not paired). */
-      this.speedsShown = paired && believable;
-      this.colAttr.clearUpdateRanges();
-      this.colAttr.addUpdateRange(0, n * 3);
-      this.colAttr.needsUpdate = true;
+    const speeds = state.windSpeeds && state.windSpeeds.length === n ? state.windSpeeds : null;
+    const ref = Math.max(windSpeed || 1, 0.5);
+    for (let i = 0, o = 0; i < n; i++, o += 3) {
+      speedColor(speeds ? speeds[i] / ref : 1, this.c);
+      this.col[o] = this.c.r; this.col[o + 1] = this.c.g; this.col[o + 2] = this.c.b;
     }
+    this.speedsShown = !!speeds;
+    this.legend = speeds ? [SPEED_SLOW * ref, ref, SPEED_FAST * ref] : null;
+    this.colAttr.clearUpdateRanges();
+    this.colAttr.addUpdateRange(0, n * 3);
+    this.colAttr.needsUpdate = true;
   }
 }
 
 const SLOW = new THREE.Color(0x1f5fd0);
 const MID = new THREE.Color(0xf4f4f4);
 const FAST = new THREE.Color(0xd8281c);
+
+/**
+ * The ramp of speedColor for a legend: CSS gradient stops [colour, fraction of the bar] from
+ * SPEED_SLOW to SPEED_FAST (multiples of the ambient wind), and where the ambient (1) falls.
+ */
+export const SPEED_RAMP = {
+  slow: SPEED_SLOW,
+  fast: SPEED_FAST,
+  ambientAt: (1 - SPEED_SLOW) / (SPEED_FAST - SPEED_SLOW),
+  stops: [[SLOW, 0], [MID, (1 - SPEED_SLOW) / (SPEED_FAST - SPEED_SLOW)], [FAST, 1]],
+};
 
 /** Colour of a speed `u` in multiples of the ambient wind. */
 export function speedColor(u, out) {

@@ -201,6 +201,20 @@ function smallestThree(index, words, scale) {
   return q.map((c) => c / n);
 }
 
+/** Step of a wind particle speed byte (the snapshot's `wind_speeds`, docs/protocol.md 6.6), m/s. */
+export const WIND_SPEED_STEP_M_S = 0.125;
+
+/**
+ * The snapshot's `wind_speeds` (one byte per particle, beside the payload) in m/s, or null when
+ * absent or not one per particle (the speeds are then unknown).
+ */
+export function windSpeeds(bytes, particles) {
+  if (!bytes || bytes.length !== particles || !particles) return null;
+  const out = new Float32Array(particles);
+  for (let i = 0; i < particles; i++) out[i] = bytes[i] * WIND_SPEED_STEP_M_S;
+  return out;
+}
+
 /** Per-connection decoder: keeps the recent decoded word states by tick as baselines. */
 export class SnapshotDecoder {
   constructor(room) {
@@ -222,6 +236,7 @@ export class SnapshotDecoder {
       this.baselines.delete(this.baselines.keys().next().value);
     }
     state.tick = msg.tick;
+    state.windSpeeds = windSpeeds(msg.wind_speeds, state.windParticles.length);
     return state;
   }
 }

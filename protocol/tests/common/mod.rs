@@ -107,6 +107,7 @@ pub fn festival(ids: &[u32], t: f64) -> WorldState {
     WorldState {
         kites: ids.iter().map(|&id| flying_kite(id, t, 2, 20)).collect(),
         wind_particles: vec![],
+        wind_speeds_m_s: vec![],
         sensor_forces: vec![],
     }
 }

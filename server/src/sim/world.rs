@@ -420,6 +420,11 @@ impl World {
     pub fn wind_particles(&self) -> &[Vec3] {
         self.sph.as_ref().map_or(&[], |w| w.positions())
     }
+    /// Velocities of the SPH wind particles, m/s, in the order of [`Self::wind_particles`]
+    /// (empty without SPH).
+    pub fn wind_particle_velocities(&self) -> &[Vec3] {
+        self.sph.as_ref().map_or(&[], |w| w.velocities())
+    }
     /// What the SPH wind did in the last step (sub-steps, particles, crossings, timings).
     pub fn sph_stats(&self) -> Option<&StepStats> {
         self.sph.as_ref().map(|w| &w.last_stats)
