@@ -26,8 +26,7 @@ const LABEL_FADE_M = 40;
 const LABEL_GONE_M = 220;
 /** Towards the sun (unit vector): high in the sky, behind the pilot's left shoulder. */
 const SUN_DIR = new THREE.Vector3(-0.45, 0.8, -0.4).normalize();
-/** Sky dome radius and ground size, metres: beyond the overview camera of a large festival. */
-const SKY_M = 20000;
+/** Ground size, metres: beyond the overview camera of a large festival. */
 const GROUND_M = 30000;
 /** Wind particle speed colour scale, in multiples of the ambient wind speed. */
 const SPEED_SLOW = 0.3;
@@ -43,10 +42,11 @@ export class Renderer {
     this.canvas = canvas;
     this.labelCanvas = labelCanvas;
     this.labelCtx = labelCanvas.getContext('2d');
-    this.gl = new THREE.WebGLRenderer({ canvas, antialias, powerPreference: 'high-performance' });
+    // Transparent where nothing is drawn: the sky is the canvas' CSS background (SkyBackground).
+    this.gl = new THREE.WebGLRenderer({ canvas, antialias, alpha: true, powerPreference: 'high-performance' });
     this.scale = 1;
     this.gl.setPixelRatio(1);
-    this.gl.setClearColor(SKY_ZENITH);
+    this.gl.setClearColor(SKY_ZENITH, 0);
     // Colours go to the screen as they are written (hex sRGB in, sRGB out), with no transfer
     // function per pixel. three.js' default converts every fragment from linear to sRGB (a pow
     // per channel): on a software renderer that triples the cost of a pixel (measured in
@@ -78,8 +78,7 @@ export class Renderer {
     const sun = new THREE.DirectionalLight(0xfff4dd, 2.6);
     sun.position.copy(SUN_DIR).multiplyScalar(100);
     s.add(sun);
-    this.sky = makeSky();
-    s.add(this.sky);
+    this.sky = new SkyBackground(this.canvas);
     s.add(makeGround());
 
     // White: the instance colour is the kite's. A little of it glows by itself, so a sail seen
@@ -173,7 +172,7 @@ export class Renderer {
       cam.updateProjectionMatrix();
     }
     cam.updateMatrixWorld();
-    this.sky.position.copy(cam.position);
+    this.sky.update(cam, this.height);
     this.syncKites(kiteInfo);
 
     const kites = state ? state.kites : new Map();
@@ -681,53 +680,62 @@ export function speedColor(u, out) {
 }
 
 /**
- * The sky: the clear colour is the blue overhead (clearing costs nothing per pixel), and one
- * band around the camera from just below the horizon to SKY_BAND_TOP_DEG carries the gradient
- * from the pale horizon to that blue, with a sun. A software renderer (headless Chromium's
- * SwiftShader) pays for every pixel's shader: a dome over the whole view took about as long to
- * draw as the rest of the festival together; the band covers only the lower sky.
+ * The sky, painted by the page rather than by WebGL: the canvas is cleared transparent and its
+ * CSS background is the gradient from the pale horizon (a little below it, the haze over the
+ * far field) to the blue overhead, reached at SKY_BAND_TOP_DEG, with the sun and its glow. A
+ * software renderer (headless Chromium's SwiftShader) pays for every pixel it shades: the
+ * earlier sky, a band of vertex-coloured triangles around the camera and two sun discs, cost
+ * 45 ms of an 80 ms festival frame (`node web-client/dev/fps_probe.mjs --views festival`
+ * with the band hidden: 12.5 frames/s with it, 29 without, load average 10), and the same
+ * gradient computed per pixel by a shader on one screen-covering triangle cost more still
+ * (6.9 frames/s). The browser's compositor paints a CSS
+ * gradient for a fraction of that. The stops are placed for the camera's pitch along the view's
+ * centre column (exact there; the horizon itself is exact across the view, having no roll).
  */
-function makeSky() {
-  const group = new THREE.Group();
-  const zenith = new THREE.Color(SKY_ZENITH);
-  const horizon = new THREE.Color(0xd2e6f6);
-  const below = new THREE.Color(0xa8c0a0);
-  const c = new THREE.Color();
-  const lo = (-3 * Math.PI) / 180;
-  const hi = (SKY_BAND_TOP_DEG * Math.PI) / 180;
-  const rows = 8;
-  const y0 = SKY_M * Math.tan(lo);
-  const y1 = SKY_M * Math.tan(hi);
-  const geometry = new THREE.CylinderGeometry(SKY_M, SKY_M, y1 - y0, 24, rows, true).translate(0, (y0 + y1) / 2, 0);
-  const pos = geometry.attributes.position;
-  const colors = new Float32Array(pos.count * 3);
-  for (let i = 0; i < pos.count; i++) {
-    const e = Math.atan2(pos.getY(i), SKY_M);
-    if (e >= 0) c.copy(horizon).lerp(zenith, Math.pow(Math.sin(e) / Math.sin(hi), 0.6));
-    else c.copy(horizon).lerp(below, Math.min(-e / Math.abs(lo), 1));
-    c.toArray(colors, i * 3);
+class SkyBackground {
+  constructor(canvas) {
+    this.canvas = canvas;
+    this.key = '';
+    const zenith = new THREE.Color(SKY_ZENITH);
+    const horizon = new THREE.Color(0xd2e6f6);
+    const below = new THREE.Color(0xa8c0a0);
+    const hi = (SKY_BAND_TOP_DEG * Math.PI) / 180;
+    const lo = (3 * Math.PI) / 180;
+    /** [elevation rad, CSS colour], from the top of the sky down. */
+    this.stops = [40, 30, 20, 12, 6, 2, 0, -1, -3].map((deg) => {
+      const e = (deg * Math.PI) / 180;
+      const c = new THREE.Color();
+      if (e >= 0) c.copy(horizon).lerp(zenith, Math.pow(Math.sin(e) / Math.sin(hi), 0.6));
+      else c.copy(horizon).lerp(below, Math.min(-e / lo, 1));
+      return [e, `#${c.getHexString()}`];
+    });
+    this.v = new THREE.Vector3();
   }
-  geometry.setAttribute('color', new THREE.BufferAttribute(colors, 3));
-  const band = new THREE.Mesh(geometry, new THREE.MeshBasicMaterial({
-    vertexColors: true, side: THREE.BackSide, depthWrite: false, fog: false,
-  }));
-  // Drawn after the opaque world (it is farther than all of it): the depth test then skips the
-  // pixels the ground and kites already cover.
-  band.renderOrder = 10;
-  group.add(band);
-  const sunAt = SUN_DIR.clone().multiplyScalar(SKY_M * 0.85);
-  for (const [r, color, opacity] of [[SKY_M * 0.087, 0xfff3c8, 0.25], [SKY_M * 0.023, 0xffffff, 1]]) {
-    const disc = new THREE.Mesh(new THREE.CircleGeometry(r, 32), new THREE.MeshBasicMaterial({
-      color, transparent: opacity < 1, opacity, depthWrite: false, fog: false,
-    }));
-    disc.position.copy(sunAt);
-    disc.lookAt(0, 0, 0);
-    disc.renderOrder = 11;
-    group.add(disc);
+
+  /** Places the gradient and the sun for camera `cam` on a view `height` CSS pixels tall. */
+  update(cam, height) {
+    const f = cam.getWorldDirection(this.v);
+    const pitch = Math.asin(clamp(f.y, -1, 1));
+    const t = Math.tan((cam.fov * Math.PI) / 360);
+    // Screen fraction from the top of the direction at elevation e, on the centre column.
+    const at = (e) => (1 - Math.tan(clamp(e - pitch, -1.55, 1.55)) / t) / 2;
+    const grad = this.stops.map(([e, c]) => `${c} ${(at(e) * 100).toFixed(1)}%`).join(', ');
+    let sun = '';
+    const s = this.v.copy(SUN_DIR).add(cam.position).project(cam);
+    if (s.z < 1 && Math.abs(s.x) < 1.3 && Math.abs(s.y) < 1.3) {
+      // Radii as the discs had: the sun 1.6 degrees, the glow 5.8.
+      const px = (deg) => ((Math.tan((deg * Math.PI) / 180) / t) * height) / 2;
+      const x = ((s.x + 1) / 2) * 100;
+      const y = ((1 - s.y) / 2) * 100;
+      sun = `radial-gradient(circle at ${x.toFixed(1)}% ${y.toFixed(1)}%, #ffffff ${px(1.6).toFixed(0)}px, `
+        + `rgba(255, 243, 200, 0.25) ${px(1.6).toFixed(0)}px, rgba(255, 243, 200, 0.25) ${px(5.8).toFixed(0)}px, `
+        + `rgba(255, 243, 200, 0) ${px(5.8).toFixed(0)}px), `;
+    }
+    const key = `${sun}linear-gradient(to bottom, ${grad})`;
+    if (key === this.key) return;
+    this.key = key;
+    this.canvas.style.background = key;
   }
-  // The sky follows the camera (Renderer.draw moves it), so it is never left behind.
-  for (const o of group.children) o.frustumCulled = false;
-  return group;
 }
 
 /** Grass: a 10 m tile of noise with a faint edge (a grid for scale), repeated. */

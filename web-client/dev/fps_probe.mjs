@@ -1,0 +1,200 @@
+// Where a frame's time goes in headless Chromium: for each view, the page's frames/s and,
+// per frame, three.js' draw calls, triangles, points and line segments (renderer.info, load
+// independent), and the milliseconds spent in the page's JavaScript for the frame
+// (Renderer.draw: matrices, buffers, labels) and in WebGL's render call.
+// Usage (from the repository root, after `cargo build --release`):
+//   node web-client/dev/fps_probe.mjs [--flags "CHROMIUM FLAGS"] [--views festival,200,sph30k]
+//        [--seconds 4] [--breakdown] [--objects] [--objects200] [--shot PNG] [--shot200 PNG]
+// --breakdown: the festival view also with the scene hidden (clear only) and without the
+// labels' canvas; --objects / --objects200: the festival / 200-kite view with each drawn object
+// of the scene hidden in turn (what it costs a frame).
+// The default flags are those of shots.mjs (`--disable-gpu`: SwiftShader behind the GPU
+// process). Prints one JSON object: the flags, the load average, and per view the figures.
+import { spawn } from 'node:child_process';
+import { mkdtempSync, rmSync } from 'node:fs';
+import { loadavg, tmpdir } from 'node:os';
+import { dirname, join, resolve } from 'node:path';
+import { fileURLToPath } from 'node:url';
+import { createInterface } from 'node:readline';
+import { chromium } from 'playwright-core';
+
+const root = resolve(dirname(fileURLToPath(import.meta.url)), '../..');
+const args = process.argv.slice(2);
+const opt = (name, dflt) => {
+  const i = args.indexOf(name);
+  return i >= 0 ? args[i + 1] : dflt;
+};
+const BASE_FLAGS = ['--headless', '--no-sandbox', '--disable-quic', '--no-first-run',
+  '--disable-background-networking', '--disable-component-update', '--disable-sync'];
+const flags = opt('--flags', '--disable-gpu').split(/\s+/).filter(Boolean);
+const views = opt('--views', 'festival,200,sph30k').split(',');
+const seconds = Number(opt('--seconds', '4'));
+const binary = join(root, 'target/release/kitefest');
+
+function serve(extra) {
+  return new Promise((ok, fail) => {
+    const child = spawn(binary, ['serve', '--addr', '127.0.0.1:0', ...extra], { stdio: ['ignore', 'pipe', 'ignore'] });
+    child.on('error', fail);
+    const lines = createInterface({ input: child.stdout });
+    lines.once('line', (line) => {
+      const m = /listening on (http:\/\/127\.0\.0\.1:\d+\/)/.exec(line);
+      if (!m) fail(new Error(`unexpected first line: ${line}`));
+      else ok({ url: m[1], child });
+      lines.on('line', () => {});
+    });
+  });
+}
+
+/** Wraps the renderer's draw and WebGL render in timers and counts what a frame draws. */
+function instrument() {
+  const k = window.kitefest;
+  const r = k.renderer;
+  const probe = { frames: 0, drawMs: 0, renderMs: 0, info: null, t0: performance.now() };
+  window.probe = probe;
+  const render = r.gl.render.bind(r.gl);
+  r.gl.render = (scene, cam) => {
+    const t = performance.now();
+    render(scene, cam);
+    probe.renderMs += performance.now() - t;
+    const i = r.gl.info.render;
+    probe.info = { calls: i.calls, triangles: i.triangles, points: i.points, lines: i.lines };
+  };
+  const draw = r.draw.bind(r);
+  r.draw = (...a) => {
+    const t = performance.now();
+    draw(...a);
+    probe.drawMs += performance.now() - t;
+    probe.frames++;
+  };
+}
+
+async function measure(page) {
+  await page.evaluate(() => {
+    const p = window.probe;
+    Object.assign(p, { frames: 0, drawMs: 0, renderMs: 0, t0: performance.now() });
+  });
+  await page.waitForTimeout(seconds * 1000);
+  return page.evaluate(() => {
+    const p = window.probe;
+    const s = (performance.now() - p.t0) / 1000;
+    const gl = window.kitefest.renderer.gl.getContext();
+    const dbg = gl.getExtension('WEBGL_debug_renderer_info');
+    return {
+      fps: Number((p.frames / s).toFixed(1)),
+      drawMsPerFrame: Number((p.drawMs / p.frames).toFixed(2)),
+      renderCallMsPerFrame: Number((p.renderMs / p.frames).toFixed(2)),
+      perFrame: p.info,
+      scale: window.kitefest.renderer.scale,
+      gpu: dbg ? gl.getParameter(dbg.UNMASKED_RENDERER_WEBGL) : null,
+    };
+  });
+}
+
+/** Replaces the page's wind particles by `n` points around its first kite (made once). */
+async function injectParticles(page, n) {
+  await page.evaluate((count) => {
+    const k = window.kitefest;
+    const sample = k.buffer.sample.bind(k.buffer);
+    let pts = null;
+    k.buffer.sample = (t) => {
+      const s = sample(t);
+      if (!s) return s;
+      if (!pts) {
+        const c = s.kites.values().next().value.position;
+        pts = [];
+        for (let i = 0; i < count; i++) {
+          pts.push([c[0] - 3 + Math.random() * 6, c[1] - 2 + Math.random() * 4, c[2] - 2 + Math.random() * 4]);
+        }
+      }
+      return { ...s, windParticles: pts };
+    };
+  }, n);
+}
+
+const profile = mkdtempSync(join(tmpdir(), 'kitefest-probe-'));
+const browser = await chromium.launchPersistentContext(profile, {
+  executablePath: process.env.KITEFEST_CHROMIUM || '/usr/bin/chromium',
+  headless: true,
+  viewport: { width: 1280, height: 800 },
+  deviceScaleFactor: 1,
+  args: [...BASE_FLAGS, ...flags],
+});
+await browser.addInitScript(() => localStorage.setItem('kitefest.hinted', '1'));
+const servers = [];
+const result = { flags, loadavg: loadavg().map((x) => Number(x.toFixed(1))), views: {} };
+try {
+  const open = async (url) => {
+    const page = await browser.newPage();
+    page.on('pageerror', (e) => console.error('page error:', String(e)));
+    await page.goto(url);
+    await page.waitForFunction(() => {
+      const k = window.kitefest;
+      const s = k && k.buffer.latest();
+      return s && s.kites.size > 0 && (k.ownKiteId === null || s.kites.has(k.ownKiteId));
+    }, null, { timeout: 60000 });
+    await page.evaluate(instrument);
+    await page.waitForTimeout(2500);
+    return page;
+  };
+  if (views.includes('festival')) {
+    const s = await serve([]);
+    servers.push(s.child);
+    const page = await open(`${s.url}?name=probe&scale=1`);
+    result.views['festival pilot'] = await measure(page);
+    if (opt('--shot')) await page.screenshot({ path: opt('--shot') });
+    if (args.includes('--breakdown')) {
+      // The same page drawing nothing but the clear colour, then without the labels' canvas.
+      await page.evaluate(() => { window.kitefest.renderer.scene.visible = false; });
+      result.views['festival, scene hidden (clear only)'] = await measure(page);
+      await page.evaluate(() => { document.getElementById('labels').style.display = 'none'; });
+      result.views['festival, clear only, no label canvas'] = await measure(page);
+      await page.evaluate(() => {
+        document.getElementById('labels').style.display = '';
+        window.kitefest.renderer.scene.visible = true;
+      });
+      // Each drawn object of the scene hidden in turn: what it costs a frame.
+      const names = await page.evaluate(() => window.kitefest.renderer.scene.children
+        .map((o, i) => [i, `${o.type}${o.geometry ? ` ${o.geometry.type}` : ''}${o.children.length ? ` (${o.children.length})` : ''}`])
+        .filter(([i]) => !window.kitefest.renderer.scene.children[i].isLight));
+      for (const [i, name] of args.includes("--objects") ? names : []) {
+        await page.evaluate((j) => { window.kitefest.renderer.scene.children[j].visible = false; }, i);
+        result.views[`festival without #${i} ${name}`] = await measure(page);
+        await page.evaluate((j) => { window.kitefest.renderer.scene.children[j].visible = true; }, i);
+      }
+    }
+    await page.close();
+  }
+  if (views.includes('200')) {
+    const s = await serve(['--server-kites', '200']);
+    servers.push(s.child);
+    const page = await open(`${s.url}?name=probe&scale=1&camera=overview`);
+    result.views['200 kites overview'] = await measure(page);
+    if (args.includes('--objects200')) {
+      const names = await page.evaluate(() => window.kitefest.renderer.scene.children
+        .map((o, i) => [i, `${o.type}${o.geometry ? ` ${o.geometry.type}` : ''}`])
+        .filter(([i]) => !window.kitefest.renderer.scene.children[i].isLight));
+      for (const [i, name] of names) {
+        await page.evaluate((j) => { window.kitefest.renderer.scene.children[j].visible = false; }, i);
+        result.views[`200 without #${i} ${name}`] = await measure(page);
+        await page.evaluate((j) => { window.kitefest.renderer.scene.children[j].visible = true; }, i);
+      }
+    }
+    if (opt('--shot200')) await page.screenshot({ path: opt('--shot200') });
+    await page.close();
+  }
+  if (views.includes('sph30k')) {
+    const s = await serve([]);
+    servers.push(s.child);
+    const page = await open(`${s.url}?room=thesis-single&name=probe&scale=1`);
+    result.views['sph pilot'] = await measure(page);
+    await injectParticles(page, 30000);
+    result.views['sph 30000 particles pilot'] = await measure(page);
+    await page.close();
+  }
+} finally {
+  await browser.close();
+  rmSync(profile, { recursive: true, force: true });
+  for (const c of servers) c.kill();
+}
+result.loadavgAfter = loadavg().map((x) => Number(x.toFixed(1)));
+console.log(JSON.stringify(result, null, 2));
