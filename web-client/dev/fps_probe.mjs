@@ -4,14 +4,16 @@
 // (Renderer.draw: matrices, buffers, labels) and in WebGL's render call.
 // Usage (from the repository root, after `cargo build --release`):
 //   node web-client/dev/fps_probe.mjs [--flags "CHROMIUM FLAGS"] [--views festival,200,sph30k]
-//        [--seconds 4] [--breakdown] [--objects] [--objects200] [--shot PNG] [--shot200 PNG]
+//        [--seconds 4] [--scale 1] [--web-dir DIR] [--breakdown] [--objects] [--objects200] [--shot PNG] [--shot200 PNG]
+// --web-dir: serve another copy of the page (e.g. an earlier commit's `git archive`).
+// --eval JS: run in each page before measuring (a variant to try).
 // --breakdown: the festival view also with the scene hidden (clear only) and without the
 // labels' canvas; --objects / --objects200: the festival / 200-kite view with each drawn object
 // of the scene hidden in turn (what it costs a frame).
 // The default flags are those of shots.mjs (`--disable-gpu`: SwiftShader behind the GPU
 // process). Prints one JSON object: the flags, the load average, and per view the figures.
 import { spawn } from 'node:child_process';
-import { mkdtempSync, rmSync } from 'node:fs';
+import { mkdtempSync, readFileSync, readdirSync, rmSync } from 'node:fs';
 import { loadavg, tmpdir } from 'node:os';
 import { dirname, join, resolve } from 'node:path';
 import { fileURLToPath } from 'node:url';
@@ -29,11 +31,14 @@ const BASE_FLAGS = ['--headless', '--no-sandbox', '--disable-quic', '--no-first-
 const flags = opt('--flags', '--disable-gpu').split(/\s+/).filter(Boolean);
 const views = opt('--views', 'festival,200,sph30k').split(',');
 const seconds = Number(opt('--seconds', '4'));
+/** The page's render scale (`?scale=`: fixed, not adapted). */
+const scale = Number(opt('--scale', '1'));
 const binary = join(root, 'target/release/kitefest');
 
 function serve(extra) {
   return new Promise((ok, fail) => {
-    const child = spawn(binary, ['serve', '--addr', '127.0.0.1:0', ...extra], { stdio: ['ignore', 'pipe', 'ignore'] });
+    const web = opt('--web-dir') ? ['--web-dir', opt('--web-dir')] : [];
+    const child = spawn(binary, ['serve', '--addr', '127.0.0.1:0', ...web, ...extra], { stdio: ['ignore', 'pipe', 'ignore'] });
     child.on('error', fail);
     const lines = createInterface({ input: child.stdout });
     lines.once('line', (line) => {
@@ -68,13 +73,49 @@ function instrument() {
   };
 }
 
+/**
+ * CPU time (ms) used so far by the browser's processes (its main process, found by the profile
+ * directory on its command line, and all their descendants: GPU, renderer, utility), by
+ * process type. Per frame it is a cost that a shared machine's load does not inflate the way
+ * it does frames/s (Linux /proc; 100 clock ticks per second).
+ */
+function browserCpuMs() {
+  const procs = [];
+  for (const pid of readdirSync('/proc').filter((d) => /^\d+$/.test(d))) {
+    try {
+      const stat = readFileSync(`/proc/${pid}/stat`, 'utf8');
+      const f = stat.slice(stat.lastIndexOf(')') + 2).split(' ');
+      const cmd = readFileSync(`/proc/${pid}/cmdline`, 'utf8');
+      procs.push({ pid: Number(pid), ppid: Number(f[1]), cpu: (Number(f[11]) + Number(f[12])) * 10, cmd });
+    } catch { /* gone */ }
+  }
+  const mine = new Set(procs.filter((p) => p.cmd.includes(profile) && !p.cmd.includes('--type=')).map((p) => p.pid));
+  for (let grew = true; grew;) {
+    grew = false;
+    for (const p of procs) if (!mine.has(p.pid) && mine.has(p.ppid)) { mine.add(p.pid); grew = true; }
+  }
+  const by = {};
+  for (const p of procs) {
+    if (!mine.has(p.pid)) continue;
+    const m = /--type=([a-z-]+)/.exec(p.cmd);
+    const type = m ? m[1] : 'browser';
+    by[type] = (by[type] || 0) + p.cpu;
+  }
+  return by;
+}
+
 async function measure(page) {
   await page.evaluate(() => {
     const p = window.probe;
     Object.assign(p, { frames: 0, drawMs: 0, renderMs: 0, t0: performance.now() });
   });
+  const cpu0 = browserCpuMs();
   await page.waitForTimeout(seconds * 1000);
-  return page.evaluate(() => {
+  const cpu1 = browserCpuMs();
+  const frames = await page.evaluate(() => window.probe.frames);
+  const cpuMsPerFrame = {};
+  for (const [k, v] of Object.entries(cpu1)) cpuMsPerFrame[k] = Number(((v - (cpu0[k] || 0)) / Math.max(frames, 1)).toFixed(1));
+  const r = await page.evaluate(() => {
     const p = window.probe;
     const s = (performance.now() - p.t0) / 1000;
     const gl = window.kitefest.renderer.gl.getContext();
@@ -88,6 +129,7 @@ async function measure(page) {
       gpu: dbg ? gl.getParameter(dbg.UNMASKED_RENDERER_WEBGL) : null,
     };
   });
+  return { ...r, cpuMsPerFrame };
 }
 
 /** Replaces the page's wind particles by `n` points around its first kite (made once). */
@@ -133,13 +175,15 @@ try {
       return s && s.kites.size > 0 && (k.ownKiteId === null || s.kites.has(k.ownKiteId));
     }, null, { timeout: 60000 });
     await page.evaluate(instrument);
+    // --eval: a variant to try, run in the page (e.g. a material changed).
+    if (opt('--eval')) await page.evaluate(opt('--eval'));
     await page.waitForTimeout(2500);
     return page;
   };
   if (views.includes('festival')) {
     const s = await serve([]);
     servers.push(s.child);
-    const page = await open(`${s.url}?name=probe&scale=1`);
+    const page = await open(`${s.url}?name=probe&scale=${scale}`);
     result.views['festival pilot'] = await measure(page);
     if (opt('--shot')) await page.screenshot({ path: opt('--shot') });
     if (args.includes('--breakdown')) {
@@ -167,7 +211,7 @@ try {
   if (views.includes('200')) {
     const s = await serve(['--server-kites', '200']);
     servers.push(s.child);
-    const page = await open(`${s.url}?name=probe&scale=1&camera=overview`);
+    const page = await open(`${s.url}?name=probe&scale=${scale}&camera=overview`);
     result.views['200 kites overview'] = await measure(page);
     if (args.includes('--objects200')) {
       const names = await page.evaluate(() => window.kitefest.renderer.scene.children
@@ -185,7 +229,7 @@ try {
   if (views.includes('sph30k')) {
     const s = await serve([]);
     servers.push(s.child);
-    const page = await open(`${s.url}?room=thesis-single&name=probe&scale=1`);
+    const page = await open(`${s.url}?room=thesis-single&name=probe&scale=${scale}`);
     result.views['sph pilot'] = await measure(page);
     await injectParticles(page, 30000);
     result.views['sph 30000 particles pilot'] = await measure(page);

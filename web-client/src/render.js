@@ -185,7 +185,7 @@ export class Renderer {
     for (const shape of this.shapes.values()) shape.end();
     this.drawLines(kites);
     this.drawTails(kites, extra.nowS);
-    this.pilots.update(kites, this.kites, ownKiteId, rig.mode === 'pilot');
+    this.pilots.update(kites, this.kites, ownKiteId, rig.mode === 'pilot', cam.position);
     this.particles.update(state, extra);
     this.drawForces(state);
     this.gl.render(this.scene, cam);
@@ -517,19 +517,31 @@ class Ribbons {
   }
 }
 
-/** Pilot figures, instanced: a body in the kite's colour, a head, an arm to the hand. */
+/** Pilots farther from the camera than this, metres, are drawn as a plain body (Pilots). */
+const PILOT_NEAR_M = 60;
+
+/**
+ * Pilot figures, instanced: near the camera a body in the kite's colour, a head and an arm to
+ * the hand (44 triangles); beyond PILOT_NEAR_M, where a figure is a few pixels tall, only a
+ * three-sided body with a flat top (9 triangles). A software renderer (headless Chromium's
+ * SwiftShader) pays per triangle: 200 full figures cost 14 ms of the GPU process' time in a
+ * frame of the 200-kite overview at render scale 0.5 (`web-client/dev/fps_probe.mjs`, figures
+ * hidden: 61 -> 47 ms per frame).
+ */
 class Pilots {
   constructor(scene) {
     this.capacity = 0;
     this.scene = scene;
-    // Few triangles: a festival draws 200 pilots a few pixels tall, and a software renderer
-    // (headless Chromium's SwiftShader) pays for every vertex of every instance. The body is
-    // an open hexagonal cone, the head an icosahedron, the arm a square tube: 44 triangles a
-    // pilot where a rounder figure had 232 (200 pilots were 46k of a frame's 49k triangles).
+    // The body is an open hexagonal cone, the head an icosahedron, the arm a square tube.
     this.bodyGeometry = new THREE.CylinderGeometry(0.17, 0.22, 1.45, 6, 1, true).translate(0, 0.725, 0);
     this.headGeometry = new THREE.IcosahedronGeometry(0.13, 0).translate(0, 1.63, 0);
     // Unit length along +y from the shoulder: scaled to the arm's length and turned to the hand.
     this.armGeometry = new THREE.CylinderGeometry(0.045, 0.045, 1, 6, 1, true).translate(0, 0.5, 0);
+    // Far: the figure's height (head included) as a three-sided prism, closed on top.
+    this.farGeometry = new THREE.CylinderGeometry(0.17, 0.22, 1.76, 3, 1, false).translate(0, 0.88, 0);
+    // Sides and top cap (9 triangles; the bottom stands on the ground, unseen).
+    this.farGeometry.setIndex(Array.from(this.farGeometry.index.array.slice(0, 3 * 9)));
+    this.farGeometry.clearGroups();
     this.bodyMaterial = new THREE.MeshLambertMaterial({ color: 0xffffff });
     this.skinMaterial = new THREE.MeshLambertMaterial({ color: 0xe0b48f });
     this.m = new THREE.Matrix4();
@@ -542,21 +554,24 @@ class Pilots {
   grow(n) {
     if (n <= this.capacity) return;
     this.capacity = Math.max(n, this.capacity * 2, 16);
-    for (const m of [this.body, this.head, this.arm]) if (m) { this.scene.remove(m); m.dispose(); }
+    for (const m of [this.body, this.head, this.arm, this.far]) if (m) { this.scene.remove(m); m.dispose(); }
     this.body = new THREE.InstancedMesh(this.bodyGeometry, this.bodyMaterial, this.capacity);
     this.head = new THREE.InstancedMesh(this.headGeometry, this.skinMaterial, this.capacity);
     this.arm = new THREE.InstancedMesh(this.armGeometry, this.skinMaterial, this.capacity);
-    for (const m of [this.body, this.head, this.arm]) {
+    this.far = new THREE.InstancedMesh(this.farGeometry, this.bodyMaterial, this.capacity);
+    for (const m of [this.body, this.head, this.arm, this.far]) {
       m.instanceMatrix.setUsage(THREE.DynamicDrawUsage);
       m.frustumCulled = false;
       this.scene.add(m);
     }
   }
 
-  /** `hideOwn`: the pilot's camera stands behind one's own figure, which would fill the view. */
-  update(kites, meshes, ownKiteId, hideOwn) {
+  /** `hideOwn`: the pilot's camera stands behind one's own figure, which would fill the view.
+   * `eye`: the camera's position (far figures are plain). */
+  update(kites, meshes, ownKiteId, hideOwn, eye) {
     this.grow(Math.max(kites.size, 1));
     let i = 0;
+    let f = 0;
     const { m, q, v, s, c } = this;
     for (const [id, k] of kites) {
       if (hideOwn && id === ownKiteId) continue;
@@ -564,12 +579,18 @@ class Pilots {
       // The pilot stands half a metre upwind of the hand, the shoulder at 1.4 m.
       const fx = h[0] - 0.5;
       const fz = h[2] - 0.15;
-      m.makeTranslation(fx, 0, fz);
-      this.body.setMatrixAt(i, m);
-      this.head.setMatrixAt(i, m);
       const kite = meshes.get(id);
       c.copy(kite ? kite.color : WHITE);
       if (id !== ownKiteId) c.lerp(GREY, 0.35);
+      m.makeTranslation(fx, 0, fz);
+      if (Math.hypot(fx - eye.x, eye.y, fz - eye.z) > PILOT_NEAR_M) {
+        this.far.setMatrixAt(f, m);
+        this.far.setColorAt(f, c);
+        f++;
+        continue;
+      }
+      this.body.setMatrixAt(i, m);
+      this.head.setMatrixAt(i, m);
       this.body.setColorAt(i, c);
       v.set(h[0] - fx, h[1] - 1.4, h[2] - fz);
       const len = v.length() || 1e-3;
@@ -579,11 +600,12 @@ class Pilots {
       this.arm.setMatrixAt(i, m);
       i++;
     }
-    for (const mesh of [this.body, this.head, this.arm]) {
-      mesh.count = i;
+    for (const [mesh, n] of [[this.body, i], [this.head, i], [this.arm, i], [this.far, f]]) {
+      mesh.count = n;
+      mesh.visible = n > 0;
       mesh.instanceMatrix.needsUpdate = true;
+      if (mesh.instanceColor) mesh.instanceColor.needsUpdate = true;
     }
-    if (this.body.instanceColor) this.body.instanceColor.needsUpdate = true;
   }
 }
 
