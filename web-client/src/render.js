@@ -192,18 +192,24 @@ export class Renderer {
     this.drawLabels(kites, kiteInfo, ownKiteId, extra.status);
   }
 
+  /** Every line as segments: smoothed through its control points, or one straight segment
+   * for a coarse kite (protocol 2's far kites: the line is its chord) - in the 200-kite
+   * overview 197 segments where smoothing them gave 5516, which a software renderer pays for. */
   drawLines(kites) {
     const seg = this.lines;
     let n = 0;
-    for (const k of kites.values()) {
-      const pts = k.line && k.line.length >= 2 ? k.line : [k.hand, k.position];
-      n += (pts.length - 1) * LINE_PIECES;
-    }
+    for (const k of kites.values()) n += straightLine(k) ? 1 : (k.line.length - 1) * LINE_PIECES;
     const a = seg.reserve(n);
     let o = 0;
     for (const k of kites.values()) {
-      const pts = k.line && k.line.length >= 2 ? k.line : [k.hand, k.position];
-      o = writeSmoothed(pts, a, o);
+      if (!straightLine(k)) {
+        o = writeSmoothed(k.line, a, o);
+        continue;
+      }
+      const p = k.line && k.line.length >= 2 ? k.line[0] : k.hand;
+      const q = k.line && k.line.length >= 2 ? k.line[k.line.length - 1] : k.position;
+      a[o++] = p[0]; a[o++] = p[1]; a[o++] = p[2];
+      a[o++] = q[0]; a[o++] = q[1]; a[o++] = q[2];
     }
     seg.commit(n);
   }
@@ -395,6 +401,11 @@ class GrowingSegments {
       this.attr.needsUpdate = true;
     }
   }
+}
+
+/** Whether a kite's line is drawn as one straight segment (coarse, or no line points). */
+function straightLine(k) {
+  return k.coarse || !k.line || k.line.length < 2;
 }
 
 /** Catmull-Rom subdivision of a polyline into segment pairs written at a[o..]; returns o. */
