@@ -1,11 +1,12 @@
-// Draws one frame with three.js (WebGL): a sky with horizon and sun, a textured ground with
-// the kites' shadows, pilots, lines, twisting tails, shaded double-sided sails, names, and in
-// SPH rooms the wind particles coloured by speed and the sensor forces (thesis Fig. 7.2).
+// Draws one frame with three.js (WebGL) over a sky with horizon and sun that the page paints
+// as the canvas' CSS background (SkyBackground): a textured ground with the kites' shadows,
+// pilots, lines, twisting tails, shaded double-sided sails, names, and in SPH rooms the wind
+// particles coloured by their speeds and the sensor forces (thesis Fig. 7.2).
 //
 // Per-frame work only writes into buffers made once (or grown when a room needs more):
-// every line of the room is one LineSegments, every tail one ribbon mesh, the pilots three
-// instanced meshes, the particles one Points; a kite's sail and shadow share one geometry
-// made when the kite appears.
+// every line of the room is one LineSegments, every tail one ribbon mesh, the pilots four
+// instanced meshes (near: body, head, arm; far: a plain body), the particles one Points; a
+// kite's sail and shadow share one geometry made when the kite appears.
 
 import * as THREE from 'three';
 
