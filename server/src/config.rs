@@ -125,7 +125,9 @@ pub struct Limits {
     pub room_idle_close: Duration,
     /// Time connections get to send their close frames on shutdown.
     pub shutdown_grace: Duration,
-    /// Wind particles and sensor forces at most in a snapshot of an SPH room.
+    /// Wind particles and sensor forces at most in a snapshot of an SPH room. Each particle
+    /// costs its three position words in the payload and one speed byte beside it
+    /// (`wind_speeds`): 512 particles add 512 bytes a snapshot, 123 kbit/s at 30 snapshots/s.
     pub max_wind_particles: usize,
     pub max_sensor_forces: usize,
     /// A pilot whose connection ends without a normal close keeps its kite (flying on its last
