@@ -1,11 +1,12 @@
-// Draws one frame with three.js (WebGL): a sky with horizon and sun, a textured ground with
-// the kites' shadows, pilots, lines, twisting tails, shaded double-sided sails, names, and in
-// SPH rooms the wind particles coloured by speed and the sensor forces (thesis Fig. 7.2).
+// Draws one frame with three.js (WebGL) over a sky with horizon and sun that the page paints
+// as the canvas' CSS background (SkyBackground): a textured ground with the kites' shadows,
+// pilots, lines, twisting tails, shaded double-sided sails, names, and in SPH rooms the wind
+// particles coloured by their speeds and the sensor forces (thesis Fig. 7.2).
 //
 // Per-frame work only writes into buffers made once (or grown when a room needs more):
-// every line of the room is one LineSegments, every tail one ribbon mesh, the pilots three
-// instanced meshes, the particles one Points; a kite's sail and shadow share one geometry
-// made when the kite appears.
+// every line of the room is one LineSegments, every tail one ribbon mesh, the pilots four
+// instanced meshes (near: body, head, arm; far: a plain body), the particles one Points; a
+// kite's sail and shadow share one geometry made when the kite appears.
 
 import * as THREE from 'three';
 
@@ -26,8 +27,7 @@ const LABEL_FADE_M = 40;
 const LABEL_GONE_M = 220;
 /** Towards the sun (unit vector): high in the sky, behind the pilot's left shoulder. */
 const SUN_DIR = new THREE.Vector3(-0.45, 0.8, -0.4).normalize();
-/** Sky dome radius and ground size, metres: beyond the overview camera of a large festival. */
-const SKY_M = 20000;
+/** Ground size, metres: beyond the overview camera of a large festival. */
 const GROUND_M = 30000;
 /** Wind particle speed colour scale, in multiples of the ambient wind speed. */
 const SPEED_SLOW = 0.3;
@@ -43,10 +43,11 @@ export class Renderer {
     this.canvas = canvas;
     this.labelCanvas = labelCanvas;
     this.labelCtx = labelCanvas.getContext('2d');
-    this.gl = new THREE.WebGLRenderer({ canvas, antialias, powerPreference: 'high-performance' });
+    // Transparent where nothing is drawn: the sky is the canvas' CSS background (SkyBackground).
+    this.gl = new THREE.WebGLRenderer({ canvas, antialias, alpha: true, powerPreference: 'high-performance' });
     this.scale = 1;
     this.gl.setPixelRatio(1);
-    this.gl.setClearColor(SKY_ZENITH);
+    this.gl.setClearColor(SKY_ZENITH, 0);
     // Colours go to the screen as they are written (hex sRGB in, sRGB out), with no transfer
     // function per pixel. three.js' default converts every fragment from linear to sRGB (a pow
     // per channel): on a software renderer that triples the cost of a pixel (measured in
@@ -78,8 +79,7 @@ export class Renderer {
     const sun = new THREE.DirectionalLight(0xfff4dd, 2.6);
     sun.position.copy(SUN_DIR).multiplyScalar(100);
     s.add(sun);
-    this.sky = makeSky();
-    s.add(this.sky);
+    this.sky = new SkyBackground(this.canvas);
     s.add(makeGround());
 
     // White: the instance colour is the kite's. A little of it glows by itself, so a sail seen
@@ -160,8 +160,8 @@ export class Renderer {
    * @param state    interpolated world state, or null
    * @param kiteInfo Map id -> KiteInfo (faces, colour, name) from the welcome and events
    * @param ownKiteId the kite this client flies, or null
-   * @param extra    { nowS, status: Map id -> pilot status, windSpeed, prev: the snapshot
-   *                 before the newest (for the particles' speed), newest }
+   * @param extra    { nowS, status: Map id -> pilot status, windSpeed: the ambient wind's
+   *                 speed, m/s (the particles' colour ramp is relative to it) }
    */
   draw(rig, state, kiteInfo, ownKiteId, extra) {
     const cam = this.camera;
@@ -173,7 +173,7 @@ export class Renderer {
       cam.updateProjectionMatrix();
     }
     cam.updateMatrixWorld();
-    this.sky.position.copy(cam.position);
+    this.sky.update(cam, this.height);
     this.syncKites(kiteInfo);
 
     const kites = state ? state.kites : new Map();
@@ -186,25 +186,31 @@ export class Renderer {
     for (const shape of this.shapes.values()) shape.end();
     this.drawLines(kites);
     this.drawTails(kites, extra.nowS);
-    this.pilots.update(kites, this.kites, ownKiteId, rig.mode === 'pilot');
+    this.pilots.update(kites, this.kites, ownKiteId, rig.mode === 'pilot', cam.position);
     this.particles.update(state, extra);
     this.drawForces(state);
     this.gl.render(this.scene, cam);
     this.drawLabels(kites, kiteInfo, ownKiteId, extra.status);
   }
 
+  /** Every line as segments: smoothed through its control points, or one straight segment
+   * for a coarse kite (protocol 2's far kites: the line is its chord) - in the 200-kite
+   * overview 197 segments where smoothing them gave 5516, which a software renderer pays for. */
   drawLines(kites) {
     const seg = this.lines;
     let n = 0;
-    for (const k of kites.values()) {
-      const pts = k.line && k.line.length >= 2 ? k.line : [k.hand, k.position];
-      n += (pts.length - 1) * LINE_PIECES;
-    }
+    for (const k of kites.values()) n += straightLine(k) ? 1 : (k.line.length - 1) * LINE_PIECES;
     const a = seg.reserve(n);
     let o = 0;
     for (const k of kites.values()) {
-      const pts = k.line && k.line.length >= 2 ? k.line : [k.hand, k.position];
-      o = writeSmoothed(pts, a, o);
+      if (!straightLine(k)) {
+        o = writeSmoothed(k.line, a, o);
+        continue;
+      }
+      const p = k.line && k.line.length >= 2 ? k.line[0] : k.hand;
+      const q = k.line && k.line.length >= 2 ? k.line[k.line.length - 1] : k.position;
+      a[o++] = p[0]; a[o++] = p[1]; a[o++] = p[2];
+      a[o++] = q[0]; a[o++] = q[1]; a[o++] = q[2];
     }
     seg.commit(n);
   }
@@ -398,6 +404,11 @@ class GrowingSegments {
   }
 }
 
+/** Whether a kite's line is drawn as one straight segment (coarse, or no line points). */
+function straightLine(k) {
+  return k.coarse || !k.line || k.line.length < 2;
+}
+
 /** Catmull-Rom subdivision of a polyline into segment pairs written at a[o..]; returns o. */
 function writeSmoothed(pts, a, o) {
   let px = pts[0][0];
@@ -518,19 +529,31 @@ class Ribbons {
   }
 }
 
-/** Pilot figures, instanced: a body in the kite's colour, a head, an arm to the hand. */
+/** Pilots farther from the camera than this, metres, are drawn as a plain body (Pilots). */
+const PILOT_NEAR_M = 60;
+
+/**
+ * Pilot figures, instanced: near the camera a body in the kite's colour, a head and an arm to
+ * the hand (44 triangles); beyond PILOT_NEAR_M, where a figure is a few pixels tall, only a
+ * three-sided body with a flat top (9 triangles). A software renderer (headless Chromium's
+ * SwiftShader) pays per triangle: 200 full figures cost 14 ms of the GPU process' time in a
+ * frame of the 200-kite overview at render scale 0.5 (`web-client/dev/fps_probe.mjs`, figures
+ * hidden: 61 -> 47 ms per frame).
+ */
 class Pilots {
   constructor(scene) {
     this.capacity = 0;
     this.scene = scene;
-    // Few triangles: a festival draws 200 pilots a few pixels tall, and a software renderer
-    // (headless Chromium's SwiftShader) pays for every vertex of every instance. The body is
-    // an open hexagonal cone, the head an icosahedron, the arm a square tube: 44 triangles a
-    // pilot where a rounder figure had 232 (200 pilots were 46k of a frame's 49k triangles).
+    // The body is an open hexagonal cone, the head an icosahedron, the arm a square tube.
     this.bodyGeometry = new THREE.CylinderGeometry(0.17, 0.22, 1.45, 6, 1, true).translate(0, 0.725, 0);
     this.headGeometry = new THREE.IcosahedronGeometry(0.13, 0).translate(0, 1.63, 0);
     // Unit length along +y from the shoulder: scaled to the arm's length and turned to the hand.
     this.armGeometry = new THREE.CylinderGeometry(0.045, 0.045, 1, 6, 1, true).translate(0, 0.5, 0);
+    // Far: the figure's height (head included) as a three-sided prism, closed on top.
+    this.farGeometry = new THREE.CylinderGeometry(0.17, 0.22, 1.76, 3, 1, false).translate(0, 0.88, 0);
+    // Sides and top cap (9 triangles; the bottom stands on the ground, unseen).
+    this.farGeometry.setIndex(Array.from(this.farGeometry.index.array.slice(0, 3 * 9)));
+    this.farGeometry.clearGroups();
     this.bodyMaterial = new THREE.MeshLambertMaterial({ color: 0xffffff });
     this.skinMaterial = new THREE.MeshLambertMaterial({ color: 0xe0b48f });
     this.m = new THREE.Matrix4();
@@ -543,21 +566,24 @@ class Pilots {
   grow(n) {
     if (n <= this.capacity) return;
     this.capacity = Math.max(n, this.capacity * 2, 16);
-    for (const m of [this.body, this.head, this.arm]) if (m) { this.scene.remove(m); m.dispose(); }
+    for (const m of [this.body, this.head, this.arm, this.far]) if (m) { this.scene.remove(m); m.dispose(); }
     this.body = new THREE.InstancedMesh(this.bodyGeometry, this.bodyMaterial, this.capacity);
     this.head = new THREE.InstancedMesh(this.headGeometry, this.skinMaterial, this.capacity);
     this.arm = new THREE.InstancedMesh(this.armGeometry, this.skinMaterial, this.capacity);
-    for (const m of [this.body, this.head, this.arm]) {
+    this.far = new THREE.InstancedMesh(this.farGeometry, this.bodyMaterial, this.capacity);
+    for (const m of [this.body, this.head, this.arm, this.far]) {
       m.instanceMatrix.setUsage(THREE.DynamicDrawUsage);
       m.frustumCulled = false;
       this.scene.add(m);
     }
   }
 
-  /** `hideOwn`: the pilot's camera stands behind one's own figure, which would fill the view. */
-  update(kites, meshes, ownKiteId, hideOwn) {
+  /** `hideOwn`: the pilot's camera stands behind one's own figure, which would fill the view.
+   * `eye`: the camera's position (far figures are plain). */
+  update(kites, meshes, ownKiteId, hideOwn, eye) {
     this.grow(Math.max(kites.size, 1));
     let i = 0;
+    let f = 0;
     const { m, q, v, s, c } = this;
     for (const [id, k] of kites) {
       if (hideOwn && id === ownKiteId) continue;
@@ -565,12 +591,18 @@ class Pilots {
       // The pilot stands half a metre upwind of the hand, the shoulder at 1.4 m.
       const fx = h[0] - 0.5;
       const fz = h[2] - 0.15;
-      m.makeTranslation(fx, 0, fz);
-      this.body.setMatrixAt(i, m);
-      this.head.setMatrixAt(i, m);
       const kite = meshes.get(id);
       c.copy(kite ? kite.color : WHITE);
       if (id !== ownKiteId) c.lerp(GREY, 0.35);
+      m.makeTranslation(fx, 0, fz);
+      if (Math.hypot(fx - eye.x, eye.y, fz - eye.z) > PILOT_NEAR_M) {
+        this.far.setMatrixAt(f, m);
+        this.far.setColorAt(f, c);
+        f++;
+        continue;
+      }
+      this.body.setMatrixAt(i, m);
+      this.head.setMatrixAt(i, m);
       this.body.setColorAt(i, c);
       v.set(h[0] - fx, h[1] - 1.4, h[2] - fz);
       const len = v.length() || 1e-3;
@@ -580,11 +612,12 @@ class Pilots {
       this.arm.setMatrixAt(i, m);
       i++;
     }
-    for (const mesh of [this.body, this.head, this.arm]) {
-      mesh.count = i;
+    for (const [mesh, n] of [[this.body, i], [this.head, i], [this.arm, i], [this.far, f]]) {
+      mesh.count = n;
+      mesh.visible = n > 0;
       mesh.instanceMatrix.needsUpdate = true;
+      if (mesh.instanceColor) mesh.instanceColor.needsUpdate = true;
     }
-    if (this.body.instanceColor) this.body.instanceColor.needsUpdate = true;
   }
 }
 
@@ -593,10 +626,10 @@ const Y_AXIS = new THREE.Vector3(0, 1, 0);
 
 /**
  * Wind particles as points coloured by speed: blue slow, white at the ambient wind, red fast.
- * The server samples the same particles (a fixed stride of its array) every snapshot while
- * their count stays, so a particle's speed is its displacement between the two newest
- * snapshots over their time apart; where the counts differ, or the particles were reordered
- * (most would move far faster than the wind), the colour is the ambient one.
+ * The speeds are the server's (the snapshot's `wind_speeds`, one per particle): it samples a
+ * stride of its particle array, which its neighbour search reorders every step, so the client
+ * could not pair particles between snapshots to difference their positions. Without speeds (a
+ * server that predates them) every particle has the ambient colour and no legend is shown.
  */
 class Particles {
   constructor() {
@@ -605,8 +638,12 @@ class Particles {
     this.points = new THREE.Points(this.geometry, new THREE.PointsMaterial({ size: 0.07, vertexColors: true }));
     this.points.frustumCulled = false;
     this.c = new THREE.Color();
-    /** The newest snapshot the colours were computed for. */
+    /** The particle array the colours were computed for (a new one each snapshot). */
     this.coloredFor = null;
+    /** Whether the last colours are speeds (false: the ambient colour, no speeds sent). */
+    this.speedsShown = false;
+    /** The ramp in m/s for the legend: [slow (blue), ambient (white), fast (red)], or null. */
+    this.legend = null;
   }
 
   reserve(n) {
@@ -621,12 +658,18 @@ class Particles {
     this.coloredFor = null;
   }
 
-  update(state, { windSpeed, prev, newest, tickHz }) {
+  update(state, { windSpeed }) {
     const ps = (state && state.windParticles) || [];
     const n = ps.length;
     this.points.visible = n > 0;
-    if (!n) return;
+    if (!n) {
+      this.legend = null;
+      return;
+    }
     this.reserve(n);
+    if (ps === this.coloredFor) return;
+    // A new sample (positions and speeds change together, once per snapshot).
+    this.coloredFor = ps;
     for (let i = 0, o = 0; i < n; i++, o += 3) {
       const p = ps[i];
       this.pos[o] = p[0]; this.pos[o + 1] = p[1]; this.pos[o + 2] = p[2];
@@ -635,43 +678,34 @@ class Particles {
     this.posAttr.clearUpdateRanges();
     this.posAttr.addUpdateRange(0, n * 3);
     this.posAttr.needsUpdate = true;
-    if (newest && newest !== this.coloredFor) {
-      this.coloredFor = newest;
-      const a = prev && prev.windParticles;
-      const b = newest.windParticles || [];
-      const dt = prev ? (newest.tick - prev.tick) / (tickHz || 60) : 0;
-      const paired = a && a.length === b.length && dt > 0;
-      const ref = Math.max(windSpeed || 1, 0.5);
-      // The server may reorder its particles (as its neighbour search sorts them): then index
-      // i is another particle in the next snapshot and "speeds" are jumps across the domain.
-      // Most particles far faster than the wind means that; then all show the ambient colour.
-      let jumps = 0;
-      const speeds = this.speeds && this.speeds.length >= n ? this.speeds : (this.speeds = new Float32Array(this.capacity));
-      for (let i = 0; i < n; i++) {
-        let u = 1;
-        if (paired && i < b.length) {
-          u = Math.hypot(b[i][0] - a[i][0], b[i][1] - a[i][1], b[i][2] - a[i][2]) / dt / ref;
-          if (u > 3) jumps++;
-        }
-        speeds[i] = u;
-      }
-      const believable = jumps < n / 4;
-      for (let i = 0, o = 0; i < n; i++, o += 3) {
-        speedColor(believable ? speeds[i] : 1, this.c);
-        this.col[o] = this.c.r; this.col[o + 1] = this.c.g; this.col[o + 2] = this.c.b;
-      }
-      /** Whether the last colours are speeds (false: ambient, particles not paired). */
-      this.speedsShown = paired && believable;
-      this.colAttr.clearUpdateRanges();
-      this.colAttr.addUpdateRange(0, n * 3);
-      this.colAttr.needsUpdate = true;
+    const speeds = state.windSpeeds && state.windSpeeds.length === n ? state.windSpeeds : null;
+    const ref = Math.max(windSpeed || 1, 0.5);
+    for (let i = 0, o = 0; i < n; i++, o += 3) {
+      speedColor(speeds ? speeds[i] / ref : 1, this.c);
+      this.col[o] = this.c.r; this.col[o + 1] = this.c.g; this.col[o + 2] = this.c.b;
     }
+    this.speedsShown = !!speeds;
+    this.legend = speeds ? [SPEED_SLOW * ref, ref, SPEED_FAST * ref] : null;
+    this.colAttr.clearUpdateRanges();
+    this.colAttr.addUpdateRange(0, n * 3);
+    this.colAttr.needsUpdate = true;
   }
 }
 
 const SLOW = new THREE.Color(0x1f5fd0);
 const MID = new THREE.Color(0xf4f4f4);
 const FAST = new THREE.Color(0xd8281c);
+
+/**
+ * The ramp of speedColor for a legend: CSS gradient stops [colour, fraction of the bar] from
+ * SPEED_SLOW to SPEED_FAST (multiples of the ambient wind), and where the ambient (1) falls.
+ */
+export const SPEED_RAMP = {
+  slow: SPEED_SLOW,
+  fast: SPEED_FAST,
+  ambientAt: (1 - SPEED_SLOW) / (SPEED_FAST - SPEED_SLOW),
+  stops: [[SLOW, 0], [MID, (1 - SPEED_SLOW) / (SPEED_FAST - SPEED_SLOW)], [FAST, 1]],
+};
 
 /** Colour of a speed `u` in multiples of the ambient wind. */
 export function speedColor(u, out) {
@@ -680,53 +714,62 @@ export function speedColor(u, out) {
 }
 
 /**
- * The sky: the clear colour is the blue overhead (clearing costs nothing per pixel), and one
- * band around the camera from just below the horizon to SKY_BAND_TOP_DEG carries the gradient
- * from the pale horizon to that blue, with a sun. A software renderer (headless Chromium's
- * SwiftShader) pays for every pixel's shader: a dome over the whole view took about as long to
- * draw as the rest of the festival together; the band covers only the lower sky.
+ * The sky, painted by the page rather than by WebGL: the canvas is cleared transparent and its
+ * CSS background is the gradient from the pale horizon (a little below it, the haze over the
+ * far field) to the blue overhead, reached at SKY_BAND_TOP_DEG, with the sun and its glow. A
+ * software renderer (headless Chromium's SwiftShader) pays for every pixel it shades: the
+ * earlier sky, a band of vertex-coloured triangles around the camera and two sun discs, cost
+ * 45 ms of an 80 ms festival frame (`node web-client/dev/fps_probe.mjs --views festival`
+ * with the band hidden: 12.5 frames/s with it, 29 without, load average 10), and the same
+ * gradient computed per pixel by a shader on one screen-covering triangle cost more still
+ * (6.9 frames/s). The browser's compositor paints a CSS
+ * gradient for a fraction of that. The stops are placed for the camera's pitch along the view's
+ * centre column (exact there; the horizon itself is exact across the view, having no roll).
  */
-function makeSky() {
-  const group = new THREE.Group();
-  const zenith = new THREE.Color(SKY_ZENITH);
-  const horizon = new THREE.Color(0xd2e6f6);
-  const below = new THREE.Color(0xa8c0a0);
-  const c = new THREE.Color();
-  const lo = (-3 * Math.PI) / 180;
-  const hi = (SKY_BAND_TOP_DEG * Math.PI) / 180;
-  const rows = 8;
-  const y0 = SKY_M * Math.tan(lo);
-  const y1 = SKY_M * Math.tan(hi);
-  const geometry = new THREE.CylinderGeometry(SKY_M, SKY_M, y1 - y0, 24, rows, true).translate(0, (y0 + y1) / 2, 0);
-  const pos = geometry.attributes.position;
-  const colors = new Float32Array(pos.count * 3);
-  for (let i = 0; i < pos.count; i++) {
-    const e = Math.atan2(pos.getY(i), SKY_M);
-    if (e >= 0) c.copy(horizon).lerp(zenith, Math.pow(Math.sin(e) / Math.sin(hi), 0.6));
-    else c.copy(horizon).lerp(below, Math.min(-e / Math.abs(lo), 1));
-    c.toArray(colors, i * 3);
+class SkyBackground {
+  constructor(canvas) {
+    this.canvas = canvas;
+    this.key = '';
+    const zenith = new THREE.Color(SKY_ZENITH);
+    const horizon = new THREE.Color(0xd2e6f6);
+    const below = new THREE.Color(0xa8c0a0);
+    const hi = (SKY_BAND_TOP_DEG * Math.PI) / 180;
+    const lo = (3 * Math.PI) / 180;
+    /** [elevation rad, CSS colour], from the top of the sky down. */
+    this.stops = [40, 30, 20, 12, 6, 2, 0, -1, -3].map((deg) => {
+      const e = (deg * Math.PI) / 180;
+      const c = new THREE.Color();
+      if (e >= 0) c.copy(horizon).lerp(zenith, Math.pow(Math.sin(e) / Math.sin(hi), 0.6));
+      else c.copy(horizon).lerp(below, Math.min(-e / lo, 1));
+      return [e, `#${c.getHexString()}`];
+    });
+    this.v = new THREE.Vector3();
   }
-  geometry.setAttribute('color', new THREE.BufferAttribute(colors, 3));
-  const band = new THREE.Mesh(geometry, new THREE.MeshBasicMaterial({
-    vertexColors: true, side: THREE.BackSide, depthWrite: false, fog: false,
-  }));
-  // Drawn after the opaque world (it is farther than all of it): the depth test then skips the
-  // pixels the ground and kites already cover.
-  band.renderOrder = 10;
-  group.add(band);
-  const sunAt = SUN_DIR.clone().multiplyScalar(SKY_M * 0.85);
-  for (const [r, color, opacity] of [[SKY_M * 0.087, 0xfff3c8, 0.25], [SKY_M * 0.023, 0xffffff, 1]]) {
-    const disc = new THREE.Mesh(new THREE.CircleGeometry(r, 32), new THREE.MeshBasicMaterial({
-      color, transparent: opacity < 1, opacity, depthWrite: false, fog: false,
-    }));
-    disc.position.copy(sunAt);
-    disc.lookAt(0, 0, 0);
-    disc.renderOrder = 11;
-    group.add(disc);
+
+  /** Places the gradient and the sun for camera `cam` on a view `height` CSS pixels tall. */
+  update(cam, height) {
+    const f = cam.getWorldDirection(this.v);
+    const pitch = Math.asin(clamp(f.y, -1, 1));
+    const t = Math.tan((cam.fov * Math.PI) / 360);
+    // Screen fraction from the top of the direction at elevation e, on the centre column.
+    const at = (e) => (1 - Math.tan(clamp(e - pitch, -1.55, 1.55)) / t) / 2;
+    const grad = this.stops.map(([e, c]) => `${c} ${(at(e) * 100).toFixed(1)}%`).join(', ');
+    let sun = '';
+    const s = this.v.copy(SUN_DIR).add(cam.position).project(cam);
+    if (s.z < 1 && Math.abs(s.x) < 1.3 && Math.abs(s.y) < 1.3) {
+      // Radii as the discs had: the sun 1.6 degrees, the glow 5.8.
+      const px = (deg) => ((Math.tan((deg * Math.PI) / 180) / t) * height) / 2;
+      const x = ((s.x + 1) / 2) * 100;
+      const y = ((1 - s.y) / 2) * 100;
+      sun = `radial-gradient(circle at ${x.toFixed(1)}% ${y.toFixed(1)}%, #ffffff ${px(1.6).toFixed(0)}px, `
+        + `rgba(255, 243, 200, 0.25) ${px(1.6).toFixed(0)}px, rgba(255, 243, 200, 0.25) ${px(5.8).toFixed(0)}px, `
+        + `rgba(255, 243, 200, 0) ${px(5.8).toFixed(0)}px), `;
+    }
+    const key = `${sun}linear-gradient(to bottom, ${grad})`;
+    if (key === this.key) return;
+    this.key = key;
+    this.canvas.style.background = key;
   }
-  // The sky follows the camera (Renderer.draw moves it), so it is never left behind.
-  for (const o of group.children) o.frustumCulled = false;
-  return group;
 }
 
 /** Grass: a 10 m tile of noise with a faint edge (a grid for scale), repeated. */
