@@ -85,6 +85,8 @@ pub struct StepStats {
 struct Chunk {
     nbr_start: Vec<u32>,
     nbr: Vec<u32>,
+    /// Scratch list of a buffer particle's density on a path that cannot sum without one.
+    scratch: Vec<u32>,
     sen_start: Vec<u32>,
     sen: Vec<u32>,
     /// Whether a sensor lay within h of each particle at the search (before a buffer particle's

@@ -123,6 +123,15 @@ impl SphWind {
             self.sensor_mask = Some(ReachMask::new(sgrid, sensor_stencil));
         }
         let sensor_mask = self.sensor_mask.as_ref();
+        // The sensors' box grown by h: a particle outside it has no sensor within h, so it skips
+        // the sensor query (the kite moves, so the grid and its reach mask are rebuilt every
+        // sub-step and the mask is never built in flight).
+        let (s_lo, s_hi) = sx.iter().fold(
+            (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
+            |(lo, hi), &x| (lo.min(x), hi.max(x)),
+        );
+        let (s_lo, s_hi) = (s_lo - Vec3::splat(k.h_m), s_hi + Vec3::splat(k.h_m));
+        let open_sides = bf.is_some_and(|b| b.open_sides);
         let cand = Candidates {
             isa,
             grid,
@@ -152,17 +161,26 @@ impl SphWind {
                     ch.nbr_start.push(len as u32);
                     let zone = bf.map(|b| b.zone(xi));
                     let buffer = zone.is_some_and(|z| z != Zone::Interior);
+                    // A buffer particle keeps no list unless the sheet's hiding or an open side
+                    // reads it below.
+                    let no_list = buffer && !hide && !(open_sides && zone == Some(Zone::Lateral));
                     // Sum of (h^2 - r^2)^3 over the particles within h (5.4; itself included).
-                    let mut sum_w = cand.neighbours(xi, &mut ch.nbr, &mut len, &mut ch.ranges);
+                    let mut sum_w = if no_list {
+                        cand.density_sum(xi, &mut ch.scratch, &mut ch.ranges)
+                    } else {
+                        cand.neighbours(xi, &mut ch.nbr, &mut len, &mut ch.ranges)
+                    };
                     ch.sen_start.push(ch.sen.len() as u32);
                     let sen = &mut ch.sen;
                     let mut sum_s = 0.0;
                     let (mut nearest, mut nearest_r2) = (u32::MAX, f32::INFINITY);
-                    let sensor_ranges = if sensor_mask.is_none_or(|m| m.may_find(xi)) {
-                        ch.sensor_ranges.ranges_for(sgrid, sensor_stencil, xi)
-                    } else {
-                        &[]
-                    };
+                    let near_sensors = xi.cmpge(s_lo).all() && xi.cmple(s_hi).all();
+                    let sensor_ranges =
+                        if near_sensors && sensor_mask.is_none_or(|m| m.may_find(xi)) {
+                            ch.sensor_ranges.ranges_for(sgrid, sensor_stencil, xi)
+                        } else {
+                            &[]
+                        };
                     for &(s, e) in sensor_ranges {
                         for &kk in &sgrid.sorted[s as usize..e as usize] {
                             let r2 = (xi - sx[kk as usize]).length_squared();

@@ -20,10 +20,10 @@
 //!   was unstable: particles that left fast thinned the buffer, the interior behind it lost its
 //!   push back and sped up (measured, no plate: 22 m/s at the outflow and the interior at 0.65
 //!   rho_0 after 1 s; with the outflow at the ambient wind 0.991 rho_0 and at most 10.5 m/s).
-//!   Buffer particles take no part in the pair forces (their neighbour lists are dropped after
-//!   the density), push back where compressed and stand at least at the ambient pressure
-//!   (rho >= rho_0) where the outer face leaves them short of neighbours, so the faces do not
-//!   pull.
+//!   Buffer particles take no part in the pair forces (they sum their density without keeping a
+//!   neighbour list, `Candidates::density_sum`), push back where compressed and stand at least
+//!   at the ambient pressure (rho >= rho_0) where the outer face leaves them short of
+//!   neighbours, so the faces do not pull.
 //! - Pressure: `p = c^2 (rho - rho_0) + p_b` in the momentum equation (background pressure,
 //!   `SphParams::background_pressure` of rho_0 c^2; at 1 the law is the isothermal gas
 //!   `p = c^2 rho`, which is never in tension, so the symmetric pressure force stays repulsive at

@@ -103,6 +103,47 @@ pub unsafe fn neighbours(
     hsum(acc)
 }
 
+/// As [`neighbours`] without the list: the same sum from the same operations in the same order,
+/// so the same bits.
+#[target_feature(enable = "avx2,fma")]
+pub unsafe fn density_sum(cand: &Candidates, xi: Vec3, cache: &mut RangeCache) -> f32 {
+    let (grid, c, h2) = (cand.grid, cand.coords, cand.h2);
+    assert!(
+        c.x.len() >= grid.len() + PAD && c.y.len() == c.x.len() && c.z.len() == c.x.len(),
+        "coordinates must cover the grid's particles and the padding"
+    );
+    let ranges = cache.ranges_for(grid, cand.stencil, xi);
+    let (px, py, pz) = (c.x.as_ptr(), c.y.as_ptr(), c.z.as_ptr());
+    let (xx, xy, xz) = (
+        _mm256_set1_ps(xi.x),
+        _mm256_set1_ps(xi.y),
+        _mm256_set1_ps(xi.z),
+    );
+    let h2v = _mm256_set1_ps(h2);
+    let lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    let mut acc = _mm256_setzero_ps();
+    for &(s, e) in ranges {
+        let (s, e) = (s as usize, e as usize);
+        let mut j = s;
+        let end = _mm256_set1_epi32(e as i32);
+        while j < e {
+            let dx = _mm256_sub_ps(xx, _mm256_loadu_ps(px.add(j)));
+            let dy = _mm256_sub_ps(xy, _mm256_loadu_ps(py.add(j)));
+            let dz = _mm256_sub_ps(xz, _mm256_loadu_ps(pz.add(j)));
+            let r2 = _mm256_fmadd_ps(dx, dx, _mm256_fmadd_ps(dy, dy, _mm256_mul_ps(dz, dz)));
+            let mut inside = _mm256_cmp_ps(r2, h2v, _CMP_LT_OQ);
+            if j + 8 > e {
+                let ids = _mm256_add_epi32(_mm256_set1_epi32(j as i32), lanes);
+                inside = _mm256_and_ps(inside, _mm256_castsi256_ps(_mm256_cmpgt_epi32(end, ids)));
+            }
+            let q = _mm256_and_ps(_mm256_sub_ps(h2v, r2), inside);
+            acc = _mm256_fmadd_ps(_mm256_mul_ps(q, q), q, acc);
+            j += 8;
+        }
+    }
+    hsum(acc)
+}
+
 /// The candidate test of the eight particles from `j` (ids `ids`) against `xi`: adds (h^2 -
 /// r^2)^3 of those within h to `acc`, appends their ids to `out` from `*n`. With `TAIL`, lanes
 /// at or past `end` (the next row's particles or the padding) are masked out; without, all

@@ -252,6 +252,35 @@ impl Candidates<'_> {
         }
     }
 
+    /// The sum [`Candidates::neighbours`] returns, bit for bit, without the list: a buffer
+    /// particle of the box needs its density but keeps no neighbours, and the list's compress and
+    /// store were most of its candidate test. AVX-512 takes the list path (its sum is not kept
+    /// apart from the compress; no machine measured here has it).
+    #[inline(always)]
+    pub fn density_sum(&self, xi: Vec3, scratch: &mut Vec<u32>, cache: &mut RangeCache) -> f32 {
+        match self.isa.0 {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: as in `neighbours`.
+            Isa::Avx2 => unsafe { avx2::density_sum(self, xi, cache) },
+            Isa::Scalar => {
+                let (pos, h2) = (self.pos, self.h2);
+                let mut sum_w = 0.0f32;
+                self.grid.for_each_range_stencil(xi, self.stencil, |s, e| {
+                    for xj in &pos[s..e] {
+                        let q = h2 - (xi - *xj).length_squared();
+                        let q = if q > 0.0 { q } else { 0.0 };
+                        sum_w += q * q * q;
+                    }
+                });
+                sum_w
+            }
+            _ => {
+                let mut len = 0;
+                self.neighbours(xi, scratch, &mut len, cache)
+            }
+        }
+    }
+
     #[inline(always)]
     fn neighbours_scalar(&self, xi: Vec3, nbr: &mut Vec<u32>, len: &mut usize) -> f32 {
         let (pos, h2) = (self.pos, self.h2);
@@ -491,6 +520,38 @@ mod tests {
             "approach speeds differ by {app:e} of their scale"
         );
         lists
+    }
+
+    /// A buffer particle's density from `density_sum` is the list path's sum bit for bit, on
+    /// every path this CPU runs (the box's buffers take it; a differing bit would change the
+    /// run).
+    #[test]
+    fn the_density_sum_without_a_list_is_the_list_paths_bit_for_bit() {
+        for isa in [Isa::Scalar, Isa::Avx2, Isa::Avx512] {
+            let Ok(isa) = PairIsa::new(isa) else {
+                continue;
+            };
+            let wind = stream(isa);
+            let cand = Candidates {
+                isa,
+                grid: &wind.grid,
+                stencil: &wind.stencil.as_ref().expect("searched").1,
+                coords: &wind.coords,
+                pos: &wind.positions,
+                h2: wind.kernels.h2,
+            };
+            let (mut cache_a, mut cache_b) = (RangeCache::default(), RangeCache::default());
+            let (mut nbr, mut scratch) = (Vec::new(), Vec::new());
+            let mut with_neighbours = 0;
+            for &xi in &wind.positions[..wind.n_active] {
+                let mut len = 0;
+                let listed = cand.neighbours(xi, &mut nbr, &mut len, &mut cache_a);
+                let summed = cand.density_sum(xi, &mut scratch, &mut cache_b);
+                assert_eq!(listed.to_bits(), summed.to_bits(), "{isa:?} at {xi}");
+                with_neighbours += (len > 1) as usize;
+            }
+            assert!(with_neighbours > 5_000, "{isa:?}: {with_neighbours}");
+        }
     }
 
     #[test]
