@@ -499,9 +499,10 @@ fn the_trim_does_not_move_with_the_step() {
 }
 
 /// The 200-kite festival steps at 1/30 s (its scene's `dt_s`), which a room of 60 ticks a second
-/// places between its snapshot ticks; the choice holds only if the festival flies at that step
-/// as at half of it: over its last 10 of 30 s (gusty wind), every kite's mean hand tension
-/// within 1 % and mean line elevation within 0.2 degrees of the 1/60 s run's, and none reset.
+/// places between its snapshot ticks, on coarse lines (3 m segments); the choices hold only if
+/// the festival flies at that step as at half of it, and on its lines as on lines of half their
+/// segments: over its last 10 of 30 s (gusty wind), every kite's mean hand tension within 1 % and
+/// mean line elevation within 0.2 degrees of the finer run's, and none reset.
 #[test]
 fn festival_200_flies_at_its_step_as_at_half_of_it() {
     let base = scene("festival-200");
@@ -509,9 +510,12 @@ fn festival_200_flies_at_its_step_as_at_half_of_it() {
         (base.dt_s - 1.0 / 30.0).abs() < 1e-6,
         "the scene's step is 1/30 s"
     );
-    let fly = |dt: f32| {
+    let fly = |dt: f32, segment_scale: f32| {
         let mut s = base.clone();
         s.dt_s = dt;
+        for l in &mut s.lines {
+            l.segment_length_m *= segment_scale;
+        }
         let mut w = World::from_scene(&s);
         run(&mut w, 20.0);
         let n = w.kite_views().len();
@@ -531,32 +535,42 @@ fn festival_200_flies_at_its_step_as_at_half_of_it() {
             .count();
         (tension, elevation, resets)
     };
-    let (t30, e30, r30) = fly(1.0 / 30.0);
-    let (t60, e60, r60) = fly(1.0 / 60.0);
-    assert_eq!((r30, r60), (0, 0), "no kite reset at either step");
-    let worst_t = t30
-        .iter()
-        .zip(&t60)
-        .map(|(a, b)| ((a - b) / b).abs())
-        .fold(0.0, f64::max);
-    let worst_e = e30
-        .iter()
-        .zip(&e60)
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0, f64::max);
-    println!(
-        "festival-200, 1/30 against 1/60 s: worst kite mean tension {:.3} %, elevation {worst_e:.3} deg",
-        100.0 * worst_t
-    );
-    assert!(
-        worst_t < 0.01,
-        "a kite's mean tension differs by {:.2} %",
-        100.0 * worst_t
-    );
-    assert!(
-        worst_e < 0.2,
-        "a kite's mean elevation differs by {worst_e:.3} deg"
-    );
+    let (t30, e30, r30) = fly(1.0 / 30.0, 1.0);
+    let (t60, e60, r60) = fly(1.0 / 60.0, 1.0);
+    // the coarse lines against lines of half their segments, at the scene's step
+    let (tf, ef, rf) = fly(1.0 / 30.0, 0.5);
+    assert_eq!((r30, r60, rf), (0, 0, 0), "no kite reset in any run");
+    let worst = |t: &[f64], e: &[f64]| {
+        let dt = t30
+            .iter()
+            .zip(t)
+            .map(|(a, b)| ((a - b) / b).abs())
+            .fold(0.0, f64::max);
+        let de = e30
+            .iter()
+            .zip(e)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        (dt, de)
+    };
+    for (what, (worst_t, worst_e)) in [
+        ("1/30 against 1/60 s", worst(&t60, &e60)),
+        ("its segments against half of them", worst(&tf, &ef)),
+    ] {
+        println!(
+            "festival-200, {what}: worst kite mean tension {:.3} %, elevation {worst_e:.3} deg",
+            100.0 * worst_t
+        );
+        assert!(
+            worst_t < 0.01,
+            "{what}: a kite's mean tension differs by {:.2} %",
+            100.0 * worst_t
+        );
+        assert!(
+            worst_e < 0.2,
+            "{what}: a kite's mean elevation differs by {worst_e:.3} deg"
+        );
+    }
 }
 
 /// What a kite's flight on one line gives, averaged over a window: the line's stretch, the
