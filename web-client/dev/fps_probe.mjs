@@ -168,6 +168,9 @@ try {
   const open = async (url) => {
     const page = await browser.newPage();
     page.on('pageerror', (e) => console.error('page error:', String(e)));
+    // three.js reports a shader that fails to compile on the console and draws nothing with
+    // it: a variant (--eval) that breaks its shader would otherwise look cheap.
+    page.on('console', (m) => { if (m.type() === 'error') console.error('console error:', m.text().slice(0, 300)); });
     await page.goto(url);
     await page.waitForFunction(() => {
       const k = window.kitefest;
