@@ -188,6 +188,8 @@ export class Renderer {
     this.drawTails(kites, extra.nowS);
     this.pilots.update(kites, this.kites, ownKiteId, rig.mode === 'pilot', cam.position);
     this.particles.update(state, extra);
+    // Sized as PointsMaterial's size attenuation did: half the drawing buffer's height.
+    this.particles.material.uniforms.pxScale.value = ((this.height || 800) * this.scale) / 2;
     this.drawForces(state);
     this.gl.render(this.scene, cam);
     this.drawLabels(kites, kiteInfo, ownKiteId, extra.status);
@@ -635,7 +637,8 @@ class Particles {
   constructor() {
     this.capacity = 0;
     this.geometry = new THREE.BufferGeometry();
-    this.points = new THREE.Points(this.geometry, new THREE.PointsMaterial({ size: 0.07, vertexColors: true }));
+    this.material = pointsMaterial(0.07);
+    this.points = new THREE.Points(this.geometry, this.material);
     this.points.frustumCulled = false;
     this.c = new THREE.Color();
     /** The particle array the colours were computed for (a new one each snapshot). */
@@ -690,6 +693,35 @@ class Particles {
     this.colAttr.addUpdateRange(0, n * 3);
     this.colAttr.needsUpdate = true;
   }
+}
+
+/**
+ * The wind particles' material: a point of size `size` attenuated with depth as three.js'
+ * PointsMaterial does (`size * pxScale / depth` pixels, pxScale half the drawing buffer's
+ * height; at least one pixel), in its vertex colour, opaque, not written to the depth buffer:
+ * PointsMaterial's shader without its unused features (map, alpha test, fog, clipping).
+ */
+function pointsMaterial(size) {
+  return new THREE.ShaderMaterial({
+    uniforms: { size: { value: size }, pxScale: { value: 400 } },
+    vertexShader: `
+      uniform float size;
+      uniform float pxScale;
+      attribute vec3 color;
+      varying vec3 vColor;
+      void main() {
+        vColor = color;
+        vec4 mv = modelViewMatrix * vec4(position, 1.0);
+        gl_Position = projectionMatrix * mv;
+        gl_PointSize = max(size * pxScale / -mv.z, 1.0);
+      }`,
+    fragmentShader: `
+      varying vec3 vColor;
+      void main() {
+        gl_FragColor = vec4(vColor, 1.0);
+      }`,
+    depthWrite: false,
+  });
 }
 
 const SLOW = new THREE.Color(0x1f5fd0);
