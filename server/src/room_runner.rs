@@ -366,3 +366,86 @@ fn drain_commands(room: &mut RoomCore<ChannelLink>, rx: &mut mpsc::Receiver<Room
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fanout::send_queue;
+    use kitefest_protocol::codec::decode_server;
+    use kitefest_protocol::msg::{Role, ServerMsg};
+
+    /// A room whose encoder thread is [`ENCODE_QUEUE`] jobs behind waits for it, counted once
+    /// in `encoder_waits`, and goes on when the encoder takes a job; the jobs run in tick order
+    /// and every snapshot reaches the client, in that order.
+    #[test]
+    fn a_room_waits_for_an_encoder_that_is_behind_and_keeps_the_tick_order() {
+        let metrics = Arc::new(RoomMetrics::default());
+        let mut room: RoomCore<ChannelLink> =
+            RoomCore::new(crate::room_tests::setup(2, None), metrics.clone());
+        room.encode_elsewhere(true);
+        let (frames, mut client) = send_queue(64);
+        room.join(JoinRequest {
+            player_id: 1,
+            version: kitefest_protocol::PROTOCOL_VERSION,
+            name: "watcher".into(),
+            role: Role::Spectator,
+            passcode: None,
+            resume_token: None,
+            color: None,
+            link: ChannelLink { frames, kick: None },
+        })
+        .expect("joined");
+        // an encoder whose thread takes no job until the test says so
+        let (jobs, taken) = std::sync::mpsc::sync_channel::<EncodeJob>(ENCODE_QUEUE);
+        let encoder = Encoder { jobs };
+        let mut made = Vec::new();
+        while made.len() < ENCODE_QUEUE {
+            room.tick();
+            if let Some(job) = room.take_encode_job() {
+                made.push(job.tick());
+                encoder.send(job, &metrics);
+            }
+        }
+        assert_eq!(metrics.encoder_waits.get(), 0, "a queue with room: no wait");
+        let job = loop {
+            room.tick();
+            if let Some(job) = room.take_encode_job() {
+                break job;
+            }
+        };
+        made.push(job.tick());
+        let m = metrics.clone();
+        let room_thread = std::thread::spawn(move || encoder.send(job, &m));
+        // the room thread is blocked until a job is taken (waiting for an event, not a rate)
+        let t0 = Instant::now();
+        while metrics.encoder_waits.get() == 0 && t0.elapsed() < Duration::from_secs(60) {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        assert_eq!(
+            metrics.encoder_waits.get(),
+            1,
+            "the full queue counts one wait"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+        assert!(!room_thread.is_finished(), "the room waits for its encoder");
+        let mut ran = Vec::new();
+        for _ in 0..made.len() {
+            let job = taken.recv().expect("a job");
+            ran.push(job.tick());
+            run_encode_job(job, &metrics);
+        }
+        room_thread.join().expect("the room thread went on");
+        assert_eq!(ran, made, "jobs run in tick order");
+        assert!(made.windows(2).all(|w| w[0] < w[1]), "ticks {made:?}");
+        let mut seen = Vec::new();
+        while let Some(frame) = client.try_recv() {
+            if let ServerMsg::Snapshot(s) =
+                decode_server(&frame.now().expect("bytes filled")).expect("decodes")
+            {
+                seen.push(s.tick);
+            }
+        }
+        assert_eq!(seen, made, "every snapshot reached the client, in order");
+        assert_eq!(metrics.encoder_waits.get(), 1);
+    }
+}

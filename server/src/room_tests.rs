@@ -70,7 +70,7 @@ impl ClientLink for FakeLink {
 
 const SCENE: &str = include_str!("loopback_festival.toml");
 
-fn setup(server_kites: usize, passcode: Option<&str>) -> RoomSetup {
+pub(crate) fn setup(server_kites: usize, passcode: Option<&str>) -> RoomSetup {
     RoomSetup {
         name: "festival".into(),
         scene: Scene::from_toml("test", SCENE).expect("test scene"),
