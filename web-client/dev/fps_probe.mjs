@@ -12,13 +12,12 @@
 // of the scene hidden in turn (what it costs a frame).
 // The default flags are those of shots.mjs (`--disable-gpu`: SwiftShader behind the GPU
 // process). Prints one JSON object: the flags, the load average, and per view the figures.
-import { spawn } from 'node:child_process';
 import { mkdtempSync, readFileSync, readdirSync, rmSync } from 'node:fs';
 import { loadavg, tmpdir } from 'node:os';
 import { dirname, join, resolve } from 'node:path';
 import { fileURLToPath } from 'node:url';
-import { createInterface } from 'node:readline';
 import { chromium } from 'playwright-core';
+import { injectParticles, serve as serveWith } from './common.mjs';
 
 const root = resolve(dirname(fileURLToPath(import.meta.url)), '../..');
 const args = process.argv.slice(2);
@@ -34,21 +33,8 @@ const seconds = Number(opt('--seconds', '4'));
 /** The page's render scale (`?scale=`: fixed, not adapted). */
 const scale = Number(opt('--scale', '1'));
 const binary = join(root, 'target/release/kitefest');
-
-function serve(extra) {
-  return new Promise((ok, fail) => {
-    const web = opt('--web-dir') ? ['--web-dir', opt('--web-dir')] : [];
-    const child = spawn(binary, ['serve', '--addr', '127.0.0.1:0', ...web, ...extra], { stdio: ['ignore', 'pipe', 'ignore'] });
-    child.on('error', fail);
-    const lines = createInterface({ input: child.stdout });
-    lines.once('line', (line) => {
-      const m = /listening on (http:\/\/127\.0\.0\.1:\d+\/)/.exec(line);
-      if (!m) fail(new Error(`unexpected first line: ${line}`));
-      else ok({ url: m[1], child });
-      lines.on('line', () => {});
-    });
-  });
-}
+const serve = (extra) =>
+  serveWith(binary, [...(opt('--web-dir') ? ['--web-dir', opt('--web-dir')] : []), ...extra]);
 
 /** Wraps the renderer's draw and WebGL render in timers and counts what a frame draws. */
 function instrument() {
@@ -130,27 +116,6 @@ async function measure(page) {
     };
   });
   return { ...r, cpuMsPerFrame };
-}
-
-/** Replaces the page's wind particles by `n` points around its first kite (made once). */
-async function injectParticles(page, n) {
-  await page.evaluate((count) => {
-    const k = window.kitefest;
-    const sample = k.buffer.sample.bind(k.buffer);
-    let pts = null;
-    k.buffer.sample = (t) => {
-      const s = sample(t);
-      if (!s) return s;
-      if (!pts) {
-        const c = s.kites.values().next().value.position;
-        pts = [];
-        for (let i = 0; i < count; i++) {
-          pts.push([c[0] - 3 + Math.random() * 6, c[1] - 2 + Math.random() * 4, c[2] - 2 + Math.random() * 4]);
-        }
-      }
-      return { ...s, windParticles: pts };
-    };
-  }, n);
 }
 
 const profile = mkdtempSync(join(tmpdir(), 'kitefest-probe-'));

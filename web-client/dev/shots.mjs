@@ -6,34 +6,20 @@
 // one with 200), drives Debian's Chromium with playwright-core and writes
 //   docs/results/browser-{festival,sph}-{pilot,follow,overview}.png
 //   docs/results/browser-fps.json   (frames/s: medians of 1 s windows, see `measure`)
-import { spawn } from 'node:child_process';
 import { mkdtempSync, rmSync, writeFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { dirname, join, resolve } from 'node:path';
 import { fileURLToPath } from 'node:url';
-import { createInterface } from 'node:readline';
 import { chromium } from 'playwright-core';
+import { injectParticles, serve as serveWith } from './common.mjs';
 
 const root = resolve(dirname(fileURLToPath(import.meta.url)), '../..');
 const args = process.argv.slice(2);
 const withFps = !args.includes('--no-fps');
 const binary = args.find((a) => !a.startsWith('--')) || join(root, 'target/release/kitefest');
 const out = join(root, 'docs/results');
-
 /** Starts `kitefest serve` with extra arguments; resolves to { url, child }. */
-function serve(extra) {
-  return new Promise((ok, fail) => {
-    const child = spawn(binary, ['serve', '--addr', '127.0.0.1:0', ...extra], { stdio: ['ignore', 'pipe', 'ignore'] });
-    child.on('error', fail);
-    const lines = createInterface({ input: child.stdout });
-    lines.once('line', (line) => {
-      const m = /listening on (http:\/\/127\.0\.0\.1:\d+\/)/.exec(line);
-      if (!m) fail(new Error(`unexpected first line: ${line}`));
-      else ok({ url: m[1], child });
-      lines.on('line', () => {});
-    });
-  });
-}
+const serve = (extra) => serveWith(binary, extra);
 
 const profile = mkdtempSync(join(tmpdir(), 'kitefest-shots-'));
 const browser = await chromium.launchPersistentContext(profile, {
@@ -77,27 +63,6 @@ async function measure(page, n = 5) {
   }
   const s = [...v].sort((a, b) => a - b);
   return { median: Number(s[Math.floor(n / 2)].toFixed(1)), windows: v.map((x) => Number(x.toFixed(1))) };
-}
-
-/** Replaces the page's wind particles by `n` points around its first kite (made once). */
-async function injectParticles(page, n) {
-  await page.evaluate((count) => {
-    const k = window.kitefest;
-    const sample = k.buffer.sample.bind(k.buffer);
-    let pts = null;
-    k.buffer.sample = (t) => {
-      const s = sample(t);
-      if (!s) return s;
-      if (!pts) {
-        const c = s.kites.values().next().value.position;
-        pts = [];
-        for (let i = 0; i < count; i++) {
-          pts.push([c[0] - 3 + Math.random() * 6, c[1] - 2 + Math.random() * 4, c[2] - 2 + Math.random() * 4]);
-        }
-      }
-      return { ...s, windParticles: pts };
-    };
-  }, n);
 }
 
 const servers = [];
